@@ -1,0 +1,124 @@
+"""Adams–Bashforth coefficients and the extended state-space form (Sec. II.C).
+
+The explicit k-step Adams–Bashforth formula, eq. (15),
+
+    x(i+1) = x(i) + tau * sum_{j=1..k} a_j^(k) f(i-j+1),
+
+integrates the Lagrange polynomial through the k most recent slopes over one
+step. The coefficients are *derived* here with exact rational arithmetic
+rather than typed in, so that any order can be checked against the classical
+table (Hairer, Nørsett & Wanner, *Solving ODEs I*, Sec. III.1).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from functools import lru_cache
+
+import numpy as np
+
+MAX_ORDER = 6
+
+
+def _poly_mul(p: list[Fraction], q: list[Fraction]) -> list[Fraction]:
+    out = [Fraction(0)] * (len(p) + len(q) - 1)
+    for i, a in enumerate(p):
+        for j, b in enumerate(q):
+            out[i + j] += a * b
+    return out
+
+
+@lru_cache(maxsize=None)
+def adams_bashforth_fractions(k: int) -> tuple[Fraction, ...]:
+    """Exact coefficients ``(a_1^(k), ..., a_k^(k))`` of eq. (15).
+
+    With the step scaled to ``s in [0, 1]`` and slope ``f(i-j+1)`` sitting at
+    ``s = 1 - j``, ``a_j = int_0^1 L_j(s) ds`` where ``L_j`` is the Lagrange
+    basis polynomial of that node.
+
+    >>> adams_bashforth_fractions(2)
+    (Fraction(3, 2), Fraction(-1, 2))
+    """
+    k = _check_order(k)
+    nodes = [Fraction(1 - j) for j in range(1, k + 1)]
+    coeffs = []
+    for j, sj in enumerate(nodes):
+        poly = [Fraction(1)]
+        denom = Fraction(1)
+        for m, sm in enumerate(nodes):
+            if m != j:
+                poly = _poly_mul(poly, [-sm, Fraction(1)])  # (s - s_m)
+                denom *= sj - sm
+        integral = sum(c / (p + 1) for p, c in enumerate(poly))
+        coeffs.append(integral / denom)
+    return tuple(coeffs)
+
+
+def adams_bashforth_coefficients(k: int) -> np.ndarray:
+    """Coefficients ``a_j^(k)``, ``j = 1..k``, of eq. (15) as float64."""
+    return np.array([float(c) for c in adams_bashforth_fractions(k)])
+
+
+def _check_order(k) -> int:
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+        raise TypeError(f"order must be an integer 1..{MAX_ORDER}, got {k!r}")
+    k = int(k)
+    if not 1 <= k <= MAX_ORDER:
+        raise ValueError(f"order must be an integer 1..{MAX_ORDER}, got {k}")
+    return k
+
+
+def extended_state(xs: np.ndarray, fs: np.ndarray, i: int, tau: float, k: int) -> np.ndarray:
+    """Extended state ``x~(i)`` of eq. (17)–(18), shape ``(n*k,)``.
+
+    Block 1 is ``x(i)``; block ``q >= 2`` carries the weighted history
+    ``tau * sum_{l=q..k} a_l f(i - l + q - 1)`` that the Adams step will still
+    need.  ``xs``/``fs`` are the stored states and slopes (rows = time
+    steps); valid for ``i >= k - 1``. At the hand-over from the RK4 start-up
+    (``i = k - 1``) this is the mapping the pitfall list warns about.
+    """
+    a = adams_bashforth_coefficients(k)
+    n = xs.shape[1]
+    out = np.zeros(n * k)
+    out[:n] = xs[i]
+    for q in range(2, k + 1):
+        blk = np.zeros(n)
+        for l in range(q, k + 1):
+            blk += a[l - 1] * fs[i - l + q - 1]
+        out[(q - 1) * n:q * n] = tau * blk
+    return out
+
+
+def extended_step(xt: np.ndarray, f_i: np.ndarray, tau: float, k: int) -> np.ndarray:
+    """One step of the extended map ``x~(i+1) = f~(x~(i), u(i))``, eq. (17).
+
+    ``f_i`` is ``f(x_1(i), u(i))`` with ``x_1`` the first block of ``xt``.
+    """
+    a = adams_bashforth_coefficients(k)
+    n = f_i.shape[0]
+    out = np.empty_like(xt)
+    for q in range(1, k + 1):
+        nxt = xt[q * n:(q + 1) * n] if q < k else 0.0
+        out[(q - 1) * n:q * n] = tau * a[q - 1] * f_i + nxt
+    out[:n] += xt[:n]
+    return out
+
+
+def extended_jacobians(X: np.ndarray, U: np.ndarray, tau: float, k: int):
+    """Dense extended Jacobians ``X~(i)``, ``U~(i)`` of eqs. (33)–(34).
+
+    ``X`` (n x n) and ``U`` (n x m) are the basic Jacobians of ``f`` at step
+    ``i``. Used by the teaching recursion (28)–(32); the fast adjoint never
+    forms these ``nk x nk`` matrices.
+    """
+    a = adams_bashforth_coefficients(k)
+    n, m = U.shape
+    Xt = np.zeros((n * k, n * k))
+    Ut = np.empty((n * k, m))
+    for q in range(k):
+        Xt[q * n:(q + 1) * n, :n] = tau * a[q] * X
+        if q + 1 < k:
+            Xt[q * n:(q + 1) * n, (q + 1) * n:(q + 2) * n] = np.eye(n)
+        Ut[q * n:(q + 1) * n] = tau * a[q] * U
+    Xt[:n, :n] += np.eye(n)
+    return Xt, Ut

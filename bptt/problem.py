@@ -1,0 +1,188 @@
+"""The Bolza problem with penalty functions, eqs. (1)–(13).
+
+A :class:`Problem` holds the user's numba-jitted callables and the penalty
+weights. The package turns it into the augmented Mayer system (11)–(13):
+the running cost with penalties, eq. (8),
+
+    F = F0 + sum_k K_hk h_k^2 + sum_k K_gk g_k^2 H+(g_k),
+
+becomes the extra state ``x_{n+1}`` and the cost is ``J = Phi + x_{n+1}(t_f)``
+with ``Phi = Phi0 + sum_k K_bk b_k^2``, eq. (9). The user never writes the
+augmented system.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from . import _signatures as sig
+
+__all__ = ["Problem"]
+
+
+def _as_finite_vector(value, name: str) -> np.ndarray:
+    try:
+        arr = np.ascontiguousarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a 1-D array of floats, got {type(value).__name__}") from exc
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr}")
+    return arr
+
+
+def _check_jitted(fn, name: str):
+    if fn is None:
+        return None
+    if not hasattr(fn, "py_func") or not hasattr(fn, "compile"):
+        raise TypeError(
+            f"{name} must be a numba @njit function with signature matching bptt's "
+            f"(see bptt.Problem), got {type(fn).__name__}")
+    return fn
+
+
+def _weights(value, count: int, name: str) -> np.ndarray:
+    if isinstance(value, numbers.Real):
+        w = np.full(count, float(value))
+    else:
+        w = np.ascontiguousarray(value, dtype=np.float64)
+        if w.shape != (count,):
+            raise ValueError(
+                f"{name} must be a scalar or an array of shape ({count},), got shape {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"{name} must be finite and >= 0, got {w}")
+    return w
+
+
+class Problem:
+    """An optimal control problem in Bolza form with penalties, eqs. (1)–(10).
+
+    Parameters
+    ----------
+    dynamics : numba function ``phi(x, u, t, p) -> dx/dt``
+        Plant, eq. (2); ``x`` has ``n_x = len(x0)`` entries, ``u`` has ``n_u``.
+    x0 : array (n_x,)
+        Initial state ``x(0)``.
+    tf : float
+        Final time, > 0.
+    n_u : int
+        Number of controls ``m``.
+    running_cost : numba function ``F0(x, u, t, p) -> float``, optional
+        Integrand of eq. (1). Time enters through ``t`` (e.g. a reference
+        trajectory ``X_R(t)``).
+    terminal_cost : numba function ``Phi0(x, p) -> float``, optional
+    inequality : numba function ``g(x, u, t, p) -> array (n_g,)``, optional
+        Constraints ``g <= 0``, eq. (4), penalised by ``K_g g^2 H+(g)``.
+    equality : numba function ``h(x, u, t, p) -> array (n_h,)``, optional
+        Constraints ``h = 0``, eq. (5), penalised by ``K_h h^2``.
+    final : numba function ``b(x, p) -> array (n_b,)``, optional
+        Final conditions ``b(x(t_f)) = 0``, eq. (3), penalised by ``K_b b^2``.
+    inequality_weight, equality_weight, final_weight : float or array
+        Penalty weights ``K_g, K_h, K_b`` of eqs. (8)–(9), scalar or one per
+        constraint.
+    params : 1-D float array, optional
+        Passed unchanged as ``p`` to every callable (numba-friendly
+        parameters: the kernels are compiled for ``float64[::1]``).
+    dynamics_jacobian : numba function ``(x, u, t, p) -> array (n_x, n_x + n_u)``, optional
+        Analytic ``[d phi/dx, d phi/du]`` for ``discretize(..., jacobian="analytic")``.
+
+    All callables must be ``@numba.njit`` functions taking and returning
+    float64 arrays; each is called once here on ``(x0, 0, 0, p)`` to check
+    that it returns finite values of the right length.
+    """
+
+    def __init__(self, dynamics, x0, tf, n_u, running_cost=None, terminal_cost=None,
+                 inequality=None, equality=None, final=None, inequality_weight=1e3,
+                 equality_weight=1e3, final_weight=1e3, params=None,
+                 dynamics_jacobian=None):
+        self.x0 = _as_finite_vector(x0, "x0")
+        if self.x0.size == 0:
+            raise ValueError("x0 must have at least one state, got an empty array")
+        if not isinstance(tf, numbers.Real) or not np.isfinite(tf) or tf <= 0:
+            raise ValueError(f"tf must be a finite float > 0, got {tf!r}")
+        self.tf = float(tf)
+        if isinstance(n_u, bool) or not isinstance(n_u, numbers.Integral) or n_u < 1:
+            raise ValueError(f"n_u must be a positive integer, got {n_u!r}")
+        self.n_u = int(n_u)
+        self.n_x = self.x0.size
+        if params is None:
+            params = np.zeros(0)
+        try:
+            self.params = np.ascontiguousarray(params, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise TypeError("params must be a 1-D float array (the kernels are compiled "
+                            f"for float64[::1]), got {type(params).__name__}") from exc
+        if self.params.ndim != 1:
+            raise ValueError(f"params must be a 1-D float array, got shape {self.params.shape}")
+
+        if dynamics is None:
+            raise TypeError("dynamics is required: a numba function phi(x, u, t, p) -> dx/dt")
+        self.dynamics = _check_jitted(dynamics, "dynamics")
+        self.running_cost = _check_jitted(running_cost, "running_cost")
+        self.terminal_cost = _check_jitted(terminal_cost, "terminal_cost")
+        self.inequality = _check_jitted(inequality, "inequality")
+        self.equality = _check_jitted(equality, "equality")
+        self.final = _check_jitted(final, "final")
+        self.dynamics_jacobian = _check_jitted(dynamics_jacobian, "dynamics_jacobian")
+
+        u = np.zeros(self.n_u)
+        p = self.params
+        self._probe_vector(self.dynamics, "dynamics", self.n_x, self.x0, u, 0.0, p)
+        self.n_g = self._probe_vector(self.inequality, "inequality", None, self.x0, u, 0.0, p)
+        self.n_h = self._probe_vector(self.equality, "equality", None, self.x0, u, 0.0, p)
+        self.n_b = self._probe_vector(self.final, "final", None, self.x0, p)
+        for fn, name, args in ((self.running_cost, "running_cost", (self.x0, u, 0.0, p)),
+                               (self.terminal_cost, "terminal_cost", (self.x0, p))):
+            if fn is not None:
+                val = fn(*args)
+                if not isinstance(val, numbers.Real):
+                    raise TypeError(f"{name} must return a float, got {type(val).__name__}")
+                if not np.isfinite(val):
+                    raise FloatingPointError(f"{name} returned {val} at x0")
+        if self.dynamics_jacobian is not None:
+            jac = np.asarray(self.dynamics_jacobian(self.x0, u, 0.0, p))
+            want = (self.n_x, self.n_x + self.n_u)
+            if jac.shape != want:
+                raise ValueError(f"dynamics_jacobian must return shape {want}, got {jac.shape}")
+
+        self.inequality_weight = _weights(inequality_weight, self.n_g, "inequality_weight")
+        self.equality_weight = _weights(equality_weight, self.n_h, "equality_weight")
+        self.final_weight = _weights(final_weight, self.n_b, "final_weight")
+
+    @staticmethod
+    def _probe_vector(fn, name, expected, *args):
+        if fn is None:
+            return 0
+        out = fn(*args)
+        if not isinstance(out, np.ndarray) or out.ndim != 1:
+            raise TypeError(f"{name} must return a 1-D float64 array, got {type(out).__name__}")
+        if expected is not None and out.shape[0] != expected:
+            raise ValueError(f"{name} must return an array of length {expected} "
+                             f"(len(x0)), got length {out.shape[0]}")
+        if not np.all(np.isfinite(out)):
+            raise FloatingPointError(f"{name} returned non-finite values at x0: {out}")
+        return out.shape[0]
+
+    def functions(self):
+        """The seven callables in kernel order, with package defaults for absent ones."""
+        return (self.dynamics,
+                self.running_cost or sig.no_running_cost,
+                self.inequality or sig.no_constraint,
+                self.equality or sig.no_constraint,
+                self.terminal_cost or sig.no_terminal_cost,
+                self.final or sig.no_final,
+                self.dynamics_jacobian or sig.no_jacobian)
+
+    def with_params(self, params) -> "Problem":
+        """A copy of this problem with other parameters (same callables and weights)."""
+        return Problem(self.dynamics, self.x0, self.tf, self.n_u, self.running_cost,
+                       self.terminal_cost, self.inequality, self.equality, self.final,
+                       self.inequality_weight, self.equality_weight, self.final_weight,
+                       params, self.dynamics_jacobian)
+
+    def __repr__(self):
+        return (f"Problem(n_x={self.n_x}, n_u={self.n_u}, tf={self.tf}, n_g={self.n_g}, "
+                f"n_h={self.n_h}, n_b={self.n_b})")
