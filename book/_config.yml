@@ -1,0 +1,66 @@
+# Jupyter Book 1 configuration (jupyter-book==1.0.4.post1; 2.x cannot build offline).
+# Build with `bash book/build.sh`, which first vendors the JavaScript below.
+title: "Conjugate-gradient BPTT optimal control, rebuilt"
+author: "The bptt project"
+copyright: "2025"
+logo: ""
+
+# The chapters live in ../notebooks and reach the book through the relative
+# symlink book/notebooks -> ../notebooks.  Only files listed in _toc.yml are
+# built; the patterns below make sure nothing else is ever scanned.
+only_build_toc_files: true
+exclude_patterns:
+  - _build
+  - _widgets
+  - "**.ipynb_checkpoints"
+  - "**/__pycache__"
+  - .venv
+  - "**/.venv"
+  - tests
+  - results
+  - "**/results"
+  - README.md
+
+execute:
+  execute_notebooks: force   # re-run every chapter on every build (cache mode misses changes in bptt/)
+  timeout: 900               # seconds per cell
+  allow_errors: false        # stop a notebook at its first failing cell ...
+  raise_on_error: true       # ... and make the whole build exit non-zero
+  show_tb: true              # print the traceback of the failing cell
+  run_in_temp: false         # cwd = the notebook's folder (notebooks/), so ../results/ is the repo's results/
+  stderr_output: show
+
+parse:
+  myst_enable_extensions:
+    - amsmath
+    - colon_fence
+    - dollarmath
+    - substitution
+
+bibtex_bibfiles:
+  - references.bib
+bibtex_reference_style: author_year
+
+html:
+  use_repository_button: false
+  use_issues_button: false
+  use_edit_page_button: false
+  home_page_in_navbar: true
+
+launch_buttons:
+  thebe: false
+
+sphinx:
+  config:
+    # $$...$$ inside a sentence is display math (JB1 does not pass this key on from parse:).
+    myst_dmath_double_inline: true
+    # Everything the pages load is served from _static/ (no CDN): build.sh
+    # unpacks npm packages into book/_widgets/ (gitignored), which Sphinx
+    # copies to _build/html/_static/.  Do not use book/_static/: JB1 would
+    # inject every .js file in it into every page.
+    html_static_path: ["_widgets"]
+    mathjax_path: mathjax/es5/tex-mml-chtml.js
+    nb_ipywidgets_js:
+      require.js: {}
+      embed-amd.js:
+        data-jupyter-widgets-cdn: "_static/"
