@@ -1,6 +1,36 @@
-"""bptt: a conjugate-gradient BPTT-like optimal control solver (Kasać et al., IEEE TCST 2011)."""
-from .problem import Problem
-from .discrete import Discretization, NonFiniteError, discretize
+"""bptt: a conjugate-gradient BPTT-like optimal control solver.
+
+A teaching implementation of J. Kasać, J. Deur, B. Novaković, I. Kolmanovsky and
+F. Assadian, "A Conjugate Gradient-Based BPTT-Like Optimal Control Algorithm With
+Vehicle Dynamics Control Application", IEEE Trans. Control Syst. Technol. 19(6), 2011.
+
+Public API
+----------
+Problem
+    A Bolza problem with penalty functions, eqs. (1)–(13).
+discretize(problem, N, order=1, jacobian="forward") -> Discretization
+    Adams–Bashforth discretisation (RK4 start-up), eq. (15); ``simulate``,
+    ``cost`` and the exact BPTT ``gradient`` (adjoint or the paper's recursion).
+minimize(disc, u0, method="dai-yuan", step="supersab", ...) -> OptimizeResult
+    Gradient descent, SuperSAB and nonlinear conjugate gradients, eqs. (21), (37)–(39).
+adams_bashforth_coefficients(k)
+    The coefficients ``a_j^(k)`` of eq. (15), derived exactly.
+vehicle
+    The 10-DOF vehicle model of Sec. V.A (imported on first use).
+"""
 from .adams import adams_bashforth_coefficients, adams_bashforth_fractions
-__all__ = ["Problem", "discretize", "Discretization", "NonFiniteError",
-           "adams_bashforth_coefficients", "adams_bashforth_fractions"]
+from .discrete import Discretization, NonFiniteError, discretize
+from .optimize import OptimizeResult, minimize
+from .problem import Problem
+
+__all__ = ["Problem", "discretize", "Discretization", "minimize", "OptimizeResult",
+           "NonFiniteError", "adams_bashforth_coefficients", "adams_bashforth_fractions"]
+__version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # heavy subpackages load lazily so that `import bptt` stays fast
+    if name in ("vehicle", "examples", "manoeuvres", "paper", "figures", "gradient"):
+        import importlib
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'bptt' has no attribute {name!r}")
