@@ -1,0 +1,44 @@
+"""Vehicle model of Sec. V.A: 10-DOF sedan with Magic Formula tyres, rear steering
+and active rear differentials (TVD, ALSD), plus a 7-DOF variant.
+
+Public entry points
+-------------------
+rhs10(x, u, t, p), rhs7(x, u, t, p)
+    numba right-hand sides for ``bptt.Problem(dynamics=...)``.
+outputs10(x, u, t, p), outputs7(x, u, t, p)
+    derived outputs, see :data:`OUTPUT_NAMES`.
+VehicleParams, TyreMF52, TYRE_SET_A, TYRE_SET_B
+    parameters with sources; ``VehicleParams().to_array(mu, actuators, delta_f, dt)``
+    builds the flat parameter array ``p``.
+initial_state(U0), initial_state7(U0), make_params(...), make_problem(...)
+simulate(delta_f, tf=6.0, dt=0.003, mu=1.0, U0=22.0, actuators="none", controls=None,
+         params=None)
+"""
+
+from . import layout
+from .common import delta_f_at, diff_transfer
+from .layout import (IDR, IDT, IOM_FL, IOM_FR, IOM_RL, IOM_RR, IP, IPHI, IPSI, IQ, IR, ITHETA,
+                     IU, IV, IW, IX, IY, IZ, N_OUTPUTS, N_STATES, N_STATES_7, OUTPUT_NAMES,
+                     STATE_NAMES, STATE_NAMES_7, STATE_UNITS)
+from .linear import axle_cornering_stiffness, steady_gains, understeer_gradient
+from .model7 import outputs7, rhs7
+from .model10 import outputs10, rhs10
+from .params import (ACTUATOR_CONFIGS, TYRE_SET_A, TYRE_SET_B, TyreMF52, VehicleParams,
+                     actuator_flags)
+from .sim import (delta_f_samples, initial_state, initial_state7, make_params, make_problem,
+                  simulate, trajectory_outputs)
+from .tyre import cornering_stiffness, mf52, tyre_forces
+
+CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
+
+__all__ = [
+    "rhs10", "rhs7", "outputs10", "outputs7", "VehicleParams", "TyreMF52", "TYRE_SET_A",
+    "TYRE_SET_B", "ACTUATOR_CONFIGS", "actuator_flags", "initial_state", "initial_state7",
+    "make_params", "make_problem", "simulate", "trajectory_outputs", "delta_f_samples",
+    "tyre_forces", "mf52", "cornering_stiffness", "axle_cornering_stiffness",
+    "understeer_gradient", "steady_gains", "delta_f_at", "diff_transfer", "layout",
+    "STATE_NAMES", "STATE_UNITS", "STATE_NAMES_7", "OUTPUT_NAMES", "CONTROL_NAMES",
+    "N_STATES", "N_STATES_7", "N_OUTPUTS",
+    "IU", "IV", "IW", "IP", "IQ", "IR", "IOM_FL", "IOM_FR", "IOM_RL", "IOM_RR", "IPHI",
+    "ITHETA", "IPSI", "IZ", "IX", "IY", "IDR", "IDT",
+]

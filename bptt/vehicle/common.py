@@ -1,0 +1,94 @@
+"""Shared numba pieces of the 10-DOF and 7-DOF models: steering signal, corner
+kinematics and tyre, wheel spin, differential logic and actuators."""
+
+import numpy as np
+from numba import njit
+
+from . import layout as L
+from .tyre import tyre_side
+
+__all__ = ["delta_f_at", "corner", "wheel_accel", "diff_transfer", "smooth_pos",
+           "smoothstep"]
+
+
+@njit(cache=True, fastmath=False)
+def delta_f_at(t, p):
+    """Front road-wheel angle at time t (rad): linear interpolation of the samples
+    ``p[P_DF0 + k]`` at ``t = k * p[P_DF_DT]``; held constant outside."""
+    n = int(p[L.P_DF_N])
+    if n == 0:
+        return 0.0
+    if n == 1:
+        return p[L.P_DF0]
+    s = t / p[L.P_DF_DT]
+    if s <= 0.0:
+        return p[L.P_DF0]
+    if s >= n - 1:
+        return p[L.P_DF0 + n - 1]
+    k = int(s)
+    f = s - k
+    return (1.0 - f) * p[L.P_DF0 + k] + f * p[L.P_DF0 + k + 1]
+
+
+@njit(cache=True, fastmath=False)
+def smooth_pos(x, c):
+    """C-infinity stand-in for max(x, 0): 0.5 (x + sqrt(x^2 + c^2)) > 0."""
+    return 0.5 * (x + np.sqrt(x * x + c * c))
+
+
+@njit(cache=True, fastmath=False)
+def smoothstep(x):
+    """C1 step: 0 for x <= 0, 3x^2 - 2x^3 on [0, 1], 1 for x >= 1."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * (3.0 - 2.0 * x)
+
+
+@njit(cache=True, fastmath=False)
+def diff_transfer(dT, om_l, om_r, p):
+    """Torque transfer ``T_rr - T_rl`` that the rear differential can realise for the
+    actuator state ``dT`` (> 0: towards the right wheel).
+
+    Torque may go to a wheel only while that wheel is slower than k times the other
+    (k = 1.25 TVD, k = 1 ALSD: only to the slower wheel).  The condition is a C1
+    smoothstep gate of width ``omega_gate_eps`` *inside* the allowed region, so it
+    is exactly zero whenever the receiving wheel is at or beyond the limit; the
+    direction split uses a smooth positive part (exact at dT = 0)."""
+    if p[L.P_DIFF] == 0.0:
+        return 0.0
+    k = p[L.P_KDIFF]
+    e = p[L.P_OMEPS]
+    c = p[L.P_TEPS]
+    g_r = smoothstep((k * om_l - om_r) / e)
+    g_l = smoothstep((k * om_r - om_l) / e)
+    pos = 0.5 * (dT + np.sqrt(dT * dT + c * c) - c)
+    neg = dT - pos
+    return pos * g_r + neg * g_l
+
+
+@njit(cache=True, fastmath=False)
+def corner(ux, vy, delta, omega, Fz, p, lam_ky, mu, right):
+    """Tyre at one corner.
+
+    ux, vy : contact-point velocity in the (non-rolling) yaw frame, m/s.
+    Returns (Fx, Fy) in the yaw frame, the longitudinal tyre force Fxw in wheel
+    axes (for the spin equation), kappa and tan(alpha)."""
+    cd = np.cos(delta)
+    sd = np.sin(delta)
+    vcx = ux * cd + vy * sd
+    vcy = -ux * sd + vy * cd
+    ve = p[L.P_VEPS]
+    vxs = np.sqrt(vcx * vcx + ve * ve)       # guarded |Vcx|
+    kappa = (omega * p[L.P_RW] - vcx) / vxs
+    tana = vcy / vxs
+    fxw, fyw = tyre_side(kappa, tana, Fz, p, lam_ky, mu, right)
+    return fxw * cd - fyw * sd, fxw * sd + fyw * cd, fxw, kappa, tana
+
+
+@njit(cache=True, fastmath=False)
+def wheel_accel(torque, fxw, Fz, omega, iw, p):
+    """Spin equation Iw domega/dt = T - R Fx - f_r R Fz tanh(omega/omega_eps)."""
+    R = p[L.P_RW]
+    return (torque - R * fxw - p[L.P_FRR] * R * Fz * np.tanh(omega / p[L.P_WRR])) / iw

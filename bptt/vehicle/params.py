@@ -1,0 +1,354 @@
+"""Parameters of the public sedan (BMW E90 330i data) and of the Magic Formula tyre.
+
+Every number carries its source in the field's ``metadata["source"]``; numbers
+without a public source are marked *estimate*.  Source keys follow the project's
+parameter sheet ``/work/shared/vehicle/PARAMETERS.md``:
+
+[CH]  Project Chrono, ``src/chrono_models/vehicle/bmw/`` (BMW E90, which cites
+      SAE 2007-01-0818); [OL] outlap tyre file / [DG] DagorEngine (Pacejka 2006
+      Table A3.1, set A); [CH-S19] Chrono ``Sedan_Pac02Tire.cpp`` (set B).
+
+The paper's car was a Jaguar with private 1994-Magic-Formula tyre data; this
+public model is a stand-in, not a reproduction of that vehicle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from . import layout as L
+
+__all__ = ["TyreMF52", "VehicleParams", "TYRE_SET_A", "TYRE_SET_B", "ACTUATOR_CONFIGS",
+           "actuator_flags"]
+
+
+def _f(value, source):
+    return field(default=value, metadata={"source": source})
+
+
+@dataclass(frozen=True)
+class TyreMF52:
+    """MF 5.2 / PAC2002 coefficients at zero camber, ISO-W signs, all lambda = 1."""
+    name: str = "Pacejka (2006) Table A3.1, 205/60R15 91V, 2.2 bar [OL, DG]"
+    FNOMIN: float = 4000.0
+    PCX1: float = 1.685
+    PDX1: float = 1.210
+    PDX2: float = -0.037
+    PEX1: float = 0.344
+    PEX2: float = 0.095
+    PEX3: float = -0.020
+    PEX4: float = 0.0
+    PKX1: float = 21.51
+    PKX2: float = -0.163
+    PKX3: float = 0.245
+    PHX1: float = -0.002
+    PHX2: float = 0.002
+    PVX1: float = 0.0
+    PVX2: float = 0.0
+    PCY1: float = 1.193
+    PDY1: float = -0.990
+    PDY2: float = 0.145
+    PEY1: float = -1.003
+    PEY2: float = -0.537
+    PEY3: float = -0.083
+    PKY1: float = -14.95
+    PKY2: float = 2.130
+    PKY4: float = 2.0
+    PHY1: float = 0.003
+    PHY2: float = -0.001
+    PVY1: float = 0.045
+    PVY2: float = -0.024
+    RBX1: float = 12.35
+    RBX2: float = -10.77
+    RCX1: float = 1.092
+    REX1: float = 0.0       # not in the transcriptions; 0 as suggested by the sheet
+    REX2: float = 0.0
+    RHX1: float = 0.007
+    RBY1: float = 6.461
+    RBY2: float = 4.196
+    RBY3: float = -0.015
+    RCY1: float = 1.081
+    REY1: float = 0.0
+    REY2: float = 0.0
+    RHY1: float = 0.009
+    RHY2: float = 0.0
+    RVY1: float = 0.053
+    RVY2: float = -0.073
+    RVY4: float = 35.44
+    RVY5: float = 1.9
+    RVY6: float = -10.71
+
+    def __post_init__(self):
+        for n in ("FNOMIN", "PCX1", "PDX1", "PKX1", "PCY1", "PKY2", "RBX1", "RBY1",
+                  "RCX1", "RCY1"):
+            v = getattr(self, n)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"tyre coefficient {n} must be > 0, got {v}")
+        if not (self.PDY1 < 0 and self.PKY1 < 0):
+            raise ValueError(
+                "tyre coefficients PDY1 and PKY1 must be < 0 (ISO-W signs: alpha > 0 gives "
+                f"Fy < 0), got PDY1={self.PDY1}, PKY1={self.PKY1}")
+        for n in L.TYRE_COEFFS:
+            if not np.isfinite(getattr(self, n)):
+                raise ValueError(f"tyre coefficient {n} must be finite, got {getattr(self, n)}")
+
+    def to_array(self) -> np.ndarray:
+        return np.array([getattr(self, n) for n in L.TYRE_COEFFS], dtype=np.float64)
+
+
+#: Set A of the sheet (default): Pacejka 2006, Table A3.1.
+TYRE_SET_A = TyreMF52()
+#: Set B: Chrono PAC2002 sedan tyre (Adams/Tire help), with the RBY1 = 1 typo undone.
+TYRE_SET_B = TyreMF52(
+    name="Chrono Sedan_Pac02Tire 2019 (Adams/Tire 2017.1 help) [CH-S19]",
+    FNOMIN=4700.0, PCX1=1.3178, PDX1=1.0455, PDX2=0.063954, PEX1=0.15798, PEX2=0.41141,
+    PEX3=0.1487, PEX4=3.0004, PKX1=23.181, PKX2=-0.037391, PKX3=0.80348,
+    PHX1=-0.00058264, PHX2=-0.0037992, PVX1=0.045118, PVX2=0.058244,
+    PCY1=1.2676, PDY1=-0.90031, PDY2=0.16748, PEY1=-0.3442, PEY2=-0.10763, PEY3=0.11513,
+    PKY1=-25.714, PKY2=3.2658, PKY4=2.0, PHY1=0.0031111, PHY2=2.1666e-5,
+    PVY1=0.0064945, PVY2=-0.0052059,
+    RBX1=13.276, RBX2=-13.778, RCX1=1.0, REX1=0.0, REX2=0.0, RHX1=0.0,
+    RBY1=7.1433, RBY2=9.1916, RBY3=-0.027856, RCY1=1.0, REY1=0.0, REY2=0.0, RHY1=0.0,
+    RHY2=0.0, RVY1=0.0, RVY2=0.0, RVY4=0.0, RVY5=1.9, RVY6=0.0)
+
+#: actuator configuration -> (rear steering on, torque transfer on, speed-ratio limit)
+ACTUATOR_CONFIGS = {
+    "none": (0.0, 0.0, 1.25),
+    "ARS": (1.0, 0.0, 1.25),
+    "TVD": (0.0, 1.0, 1.25),
+    "ALSD": (0.0, 1.0, 1.0),
+    "ARS+TVD": (1.0, 1.0, 1.25),
+}
+
+
+def actuator_flags(actuators: str, k_tvd: float = 1.25):
+    key = {k.lower(): k for k in ACTUATOR_CONFIGS}.get(str(actuators).lower().replace(" ", ""))
+    if key is None:
+        raise ValueError(f"actuators must be one of {list(ACTUATOR_CONFIGS)}, got {actuators!r}")
+    ars, diff, k = ACTUATOR_CONFIGS[key]
+    return ars, diff, (k_tvd if key in ("TVD", "ARS+TVD") else k)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Constants of the 10-DOF / 7-DOF sedan.  Validated on construction.
+
+    Build the numba parameter array with :meth:`to_array`.
+    """
+    # sprung body
+    m_s: float = _f(1442.1, "[CH] BMW_E90_Chassis.cpp:35 (test mass incl. driver)")
+    m_u_front: float = _f(45.0, "estimate (sheet proposal; public range 35-45 kg)")
+    m_u_rear: float = _f(45.0, "estimate (sheet proposal)")
+    Ixx: float = _f(572.0, "[CH] Chassis.cpp:36")
+    Iyy: float = _f(2487.0, "[CH] Chassis.cpp:36")
+    Izz: float = _f(2768.0, "[CH] Chassis.cpp:36 (sprung)")
+    Ixz: float = _f(42.0, "[CH] Chassis.cpp:37 (sign unverified; Chrono stores it as Iyz)")
+    a_s: float = _f(1.371, "[CH] Chassis.cpp:38, front axle to sprung CG")
+    wheelbase: float = _f(2.75717, "[CH] Vehicle.cpp:145")
+    track_front: float = _f(1.5001, "[CH] 2 x 0.750062, MacPhersonStrut.cpp:52")
+    track_rear: float = _f(1.4986, "[CH] 2 x 0.7493, DoubleWishbone.cpp:94")
+    h_s: float = _f(0.513, "[CH] wheel-centre height 0.306 + Chassis.cpp:38 z 0.206")
+    h_u: float = _f(0.306, "[CH] loaded wheel-centre height")
+    # suspension (at the wheel)
+    k_spring_front: float = _f(29770.0, "[CH] MacPhersonStrut.cpp:59, read as wheel rate")
+    k_spring_rear: float = _f(37130.0, "[CH] DoubleWishbone.cpp:69, read as wheel rate")
+    c_damper_front: float = _f(4352.5, "[CH] MacPhersonStrut.cpp:60 (linearised)")
+    c_damper_rear: float = _f(5810.4, "[CH] DoubleWishbone.cpp:72")
+    k_arb_front: float = _f(52360.0, "fitted: 2.0 deg roll at 0.6 g (SAE 2007-01-0817 via "
+                                    "[CH] Vehicle.cpp:18) with Chrono's 69/31 split")
+    k_arb_rear: float = _f(23524.0, "fitted, as k_arb_front")
+    # wheels and driveline
+    Iw_front: float = _f(1.3, "estimate: wheel 0.42 + tyre 0.68 [CH-S19] + brake disc 0.18")
+    Iw_rear: float = _f(1.6, "estimate: 1.3 + 0.3 driveline share at the wheel "
+                             "(diff carrier, engine excluded)")
+    R_wheel: float = _f(0.314, "[CH] effective rolling radius R0 - delta/3")
+    f_roll: float = _f(0.010, "[CH] TMsimpleTire*.cpp:55; tyre QSY1 = 0.01")
+    CdA: float = _f(0.66, "estimate: Cd 0.30 x A 2.17 m^2 (bmw-tech wiki dimensions)")
+    rho_air: float = _f(1.2, "standard air")
+    g: float = _f(9.81, "standard gravity")
+    drive_torque: float = _f(0.0, "choice: coasting, as the paper's car (22 -> ~20.5 m/s)")
+    # actuators
+    tau_actuator: float = _f(0.025, "paper Sec. V.A: first-order lags of 25 ms")
+    k_tvd: float = _f(1.25, "paper Sec. V.A: TVD speed-ratio limit")
+    scale_delta_r: float = _f(np.pi / 180.0, "choice: u[0] = 1 means 1 deg rear steer")
+    scale_dT: float = _f(1000.0, "choice: u[1] = 1 means 1000 N m transfer")
+    # tyres
+    tyre: TyreMF52 = _f(TYRE_SET_A, "set A of the sheet (Pacejka 2006 Table A3.1)")
+    lambda_ky_front: float = _f(1.0, "MF scaling, front")
+    lambda_ky_rear: float = _f(1.30, "choice: stands in for the E90's wider rear tyres "
+                                     "(255 vs 225 mm) and the unmodelled compliance/roll "
+                                     "steer; gives a linear understeer of about 1.2 deg/g")
+    mirror_right_tyres: bool = _f(True, "right tyres are mirror images of the left ones")
+    # numerical guards and smoothing (choices, see chapter 5)
+    v_eps: float = _f(0.5, "choice: slip-speed guard sqrt(Vx^2 + v_eps^2), m/s")
+    omega_rr_eps: float = _f(1.0, "choice: tanh width of the rolling-resistance sign, rad/s")
+    Fz_eps: float = _f(50.0, "choice: smoothing of the Fz >= 0 clamp, N")
+    omega_gate_eps: float = _f(0.5, "choice: C1 gate width of the differential logic, rad/s")
+    dT_split_eps: float = _f(5.0, "choice: smoothing of the transfer direction split, N m")
+
+    def __post_init__(self):
+        positive = ("m_s", "Ixx", "Iyy", "Izz", "a_s", "wheelbase", "track_front",
+                    "track_rear", "h_s", "h_u", "k_spring_front", "k_spring_rear",
+                    "c_damper_front", "c_damper_rear", "Iw_front", "Iw_rear", "R_wheel",
+                    "rho_air", "g", "tau_actuator", "scale_delta_r", "scale_dT",
+                    "lambda_ky_front", "lambda_ky_rear", "v_eps", "omega_rr_eps", "Fz_eps",
+                    "omega_gate_eps", "dT_split_eps")
+        nonneg = ("m_u_front", "m_u_rear", "k_arb_front", "k_arb_rear", "f_roll", "CdA")
+        for f_ in fields(self):
+            if f_.name in ("tyre", "mirror_right_tyres"):
+                continue
+            v = getattr(self, f_.name)
+            if not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v):
+                raise ValueError(f"{f_.name} must be a finite number, got {v!r}")
+        for n in positive:
+            v = getattr(self, n)
+            if not v > 0:
+                raise ValueError(f"{n} must be > 0, got {v}")
+        for n in nonneg:
+            v = getattr(self, n)
+            if not v >= 0:
+                raise ValueError(f"{n} must be >= 0, got {v}")
+        if not self.a_s < self.wheelbase:
+            raise ValueError(f"a_s must be < wheelbase ({self.wheelbase}), got {self.a_s}")
+        if not self.k_tvd >= 1.0:
+            raise ValueError(f"k_tvd must be >= 1, got {self.k_tvd}")
+        if not isinstance(self.tyre, TyreMF52):
+            raise ValueError(f"tyre must be a TyreMF52, got {type(self.tyre).__name__}")
+        # Ixz must keep the roll-yaw block positive definite
+        if not self.Ixz ** 2 < self.Ixx * self.Izz:
+            raise ValueError(f"Ixz must satisfy Ixz^2 < Ixx*Izz, got Ixz={self.Ixz}")
+        # the roll must be statically stable (springs + bars beat the gravity moment)
+        if not self.roll_stiffness > self.m_s * self.g * self.h_s:
+            raise ValueError("roll stiffness of springs and bars must exceed m_s*g*h_s, got "
+                             f"{self.roll_stiffness:.0f} <= {self.m_s * self.g * self.h_s:.0f}")
+
+    # ---- derived quantities ------------------------------------------------
+    def replace(self, **changes) -> "VehicleParams":
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def b_s(self) -> float:
+        return self.wheelbase - self.a_s
+
+    @property
+    def mass(self) -> float:
+        return self.m_s + 2.0 * (self.m_u_front + self.m_u_rear)
+
+    @property
+    def a(self) -> float:
+        """Front axle to the CG of the whole car, m."""
+        return (self.m_s * self.a_s + 2 * self.m_u_rear * self.wheelbase) / self.mass
+
+    @property
+    def b(self) -> float:
+        return self.wheelbase - self.a
+
+    @property
+    def Izz_total(self) -> float:
+        """Yaw inertia about the sprung CG including the unsprung masses as points."""
+        yf, yr = self.track_front / 2, self.track_rear / 2
+        return (self.Izz + 2 * self.m_u_front * (self.a_s ** 2 + yf ** 2)
+                + 2 * self.m_u_rear * (self.b_s ** 2 + yr ** 2))
+
+    @property
+    def roll_stiffness_front(self) -> float:
+        return self.k_spring_front * self.track_front ** 2 / 2 + self.k_arb_front
+
+    @property
+    def roll_stiffness_rear(self) -> float:
+        return self.k_spring_rear * self.track_rear ** 2 / 2 + self.k_arb_rear
+
+    @property
+    def roll_stiffness(self) -> float:
+        return self.roll_stiffness_front + self.roll_stiffness_rear
+
+    def static_loads(self):
+        """Static tyre loads (front, rear) per wheel, N."""
+        L_ = self.wheelbase
+        ff = self.m_s * self.g * self.b_s / (2 * L_) + self.m_u_front * self.g
+        fr = self.m_s * self.g * self.a_s / (2 * L_) + self.m_u_rear * self.g
+        return ff, fr
+
+    def sources(self) -> dict:
+        return {f_.name: f_.metadata.get("source", "") for f_ in fields(self)}
+
+    # ---- packing -----------------------------------------------------------
+    def to_array(self, mu: float = 1.0, actuators: str = "none", delta_f=None,
+                 dt: float | None = None) -> np.ndarray:
+        """Pack into the flat ``float64`` array ``p`` read by the numba models.
+
+        Parameters
+        ----------
+        mu : road friction (> 0), scales the tyre friction coefficients.
+        actuators : "none", "ARS", "TVD", "ALSD" or "ARS+TVD".
+        delta_f : None (no steering), or samples of the front road-wheel angle in rad
+            at t = k*dt, k = 0..n-1 (linearly interpolated, held outside).
+        dt : spacing of the delta_f samples in s (required with delta_f).
+        """
+        mu = float(mu)
+        if not (np.isfinite(mu) and mu > 0):
+            raise ValueError(f"mu must be > 0, got {mu}")
+        ars, diff, k = actuator_flags(actuators, self.k_tvd)
+        if delta_f is None:
+            df = np.zeros(0)
+            dt = 1.0 if dt is None else float(dt)
+        else:
+            df = np.ascontiguousarray(delta_f, dtype=np.float64).ravel()
+            if not np.all(np.isfinite(df)):
+                raise ValueError("delta_f must be finite")
+            if dt is None:
+                raise ValueError("dt (spacing of the delta_f samples) is required with delta_f")
+            dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be > 0, got {dt}")
+        p = np.zeros(L.P_DF0 + df.size)
+        p[L.P_MS] = self.m_s
+        p[L.P_MUF] = self.m_u_front
+        p[L.P_MUR] = self.m_u_rear
+        p[L.P_IXX] = self.Ixx
+        p[L.P_IYY] = self.Iyy
+        p[L.P_IZZ] = self.Izz_total
+        p[L.P_IXZ] = self.Ixz
+        p[L.P_A] = self.a_s
+        p[L.P_B] = self.b_s
+        p[L.P_TF] = self.track_front
+        p[L.P_TR] = self.track_rear
+        p[L.P_HS] = self.h_s
+        p[L.P_HU] = self.h_u
+        p[L.P_KF] = self.k_spring_front
+        p[L.P_KR] = self.k_spring_rear
+        p[L.P_CF] = self.c_damper_front
+        p[L.P_CR] = self.c_damper_rear
+        p[L.P_KARBF] = self.k_arb_front
+        p[L.P_KARBR] = self.k_arb_rear
+        p[L.P_IWF] = self.Iw_front
+        p[L.P_IWR] = self.Iw_rear
+        p[L.P_RW] = self.R_wheel
+        p[L.P_FRR] = self.f_roll
+        p[L.P_CDA] = self.CdA
+        p[L.P_RHO] = self.rho_air
+        p[L.P_G] = self.g
+        p[L.P_TDRIVE] = self.drive_torque
+        p[L.P_WRR] = self.omega_rr_eps
+        p[L.P_VEPS] = self.v_eps
+        p[L.P_FZEPS] = self.Fz_eps
+        p[L.P_TACT] = self.tau_actuator
+        p[L.P_ARS] = ars
+        p[L.P_DIFF] = diff
+        p[L.P_KDIFF] = k
+        p[L.P_SDR] = self.scale_delta_r
+        p[L.P_SDT] = self.scale_dT
+        p[L.P_OMEPS] = self.omega_gate_eps
+        p[L.P_TEPS] = self.dT_split_eps
+        p[L.P_MU] = mu
+        p[L.P_LKYF] = self.lambda_ky_front
+        p[L.P_LKYR] = self.lambda_ky_rear
+        p[L.P_MIRROR] = 1.0 if self.mirror_right_tyres else 0.0
+        p[L.P_TYRE:L.P_TYRE + L.N_TYRE] = self.tyre.to_array()
+        p[L.P_DF_N] = df.size
+        p[L.P_DF_DT] = dt
+        p[L.P_DF0:] = df
+        return p
