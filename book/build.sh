@@ -25,8 +25,7 @@ vendor_js() {
     for t in "$tmp"/*.tgz; do
         mkdir "${t%.tgz}" && tar xzf "$t" -C "${t%.tgz}"
     done
-    local out=$vendor.partial mj=$tmp/mathjax-3.2.2/package/es5
-    rm -rf "$out"
+    local out=$tmp/out mj=$tmp/mathjax-3.2.2/package/es5
     mkdir -p "$out/mathjax/es5/output"
     cp -r "$tmp"/jupyter-widgets-html-manager-1.0.15/package/dist/. "$out/"
     rm -f "$out"/*.map
@@ -34,8 +33,9 @@ vendor_js() {
     # MathJax: the combined TeX+CHTML component plus what it loads on demand.
     cp -r "$mj/tex-mml-chtml.js" "$mj/input" "$mj/a11y" "$mj/ui" "$mj/sre" "$out/mathjax/es5/"
     cp -r "$mj/output/chtml" "$mj/output/chtml.js" "$out/mathjax/es5/output/"
-    rm -rf "$vendor" "$tmp"
+    rm -rf "$vendor"
     mv "$out" "$vendor"
+    rm -rf "$tmp"
 }
 vendor_js
 
