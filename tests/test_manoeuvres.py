@@ -1,0 +1,118 @@
+"""Manoeuvre definitions of Sec. V.B and the paper runner's bookkeeping."""
+
+import numpy as np
+import pytest
+
+import bptt
+from bptt import manoeuvres as M
+from bptt import paper, vehicle
+from bptt.vehicle import layout as L
+
+TF, TAU = 1.5, 0.003
+N = int(round(TF / TAU))
+
+
+@pytest.fixture(scope="module")
+def man():
+    return M.DoubleLaneChange()
+
+
+def _params(man, t_ref, X_ref, Y_ref, actuators="TVD", mu=1.0):
+    vp = vehicle.make_params(np.zeros(N + 1), TF, TAU, mu, actuators)
+    return np.concatenate([vp, M.manoeuvre_block(man, t_ref, X_ref, Y_ref)])
+
+
+def test_reference_matches_eq42(man):
+    t = np.linspace(0, 6, 2001)
+    XR, YR = man.reference(t)
+    assert np.allclose(XR, man.U0 * t)
+    p = _params(man, t, XR, YR)
+    for X in (0.0, 30.0, man.X0, 80.0, 140.0):
+        expected = man.Y_max * np.exp(-(abs(X - man.X0) / man.sigma) ** man.epsilon)
+        assert M.reference_Y(X, p) == pytest.approx(expected, rel=1e-12, abs=1e-300)
+    assert YR.max() == pytest.approx(man.Y_max, rel=1e-3)
+    # symmetric about X0
+    assert man.Y_R(man.X0 - 17.0) == pytest.approx(man.Y_R(man.X0 + 17.0), rel=1e-12)
+
+
+def test_tracking_and_roll_costs_against_direct_formulas(man):
+    t = np.linspace(0, TF, 301)
+    Xr, Yr = 21.0 * t, 0.3 * np.sin(t)
+    p = _params(man, t, Xr, Yr)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = vehicle.initial_state(22.0)
+        x[L.IX], x[L.IY], x[L.IPHI] = rng.uniform(0, 30), rng.uniform(-1, 1), rng.uniform(-.1, .1)
+        u = rng.standard_normal(2)
+        tt = rng.uniform(0, TF)
+        ex = x[L.IX] - np.interp(tt, t, Xr)
+        ey = x[L.IY] - np.interp(tt, t, Yr)
+        eff = man.R_u0 * u[0] ** 2 + man.R_u1 * u[1] ** 2
+        assert M.tracking_cost(x, u, tt, p) == pytest.approx(
+            man.K_x * ex ** 2 + man.K_y * ey ** 2 + eff, rel=1e-10)
+        assert M.roll_cost(x, u, tt, p) == pytest.approx(man.K_phi * x[L.IPHI] ** 2 + eff,
+                                                         rel=1e-12)
+
+
+def test_corridor_signs_and_exit_conditions(man):
+    t = np.linspace(0, TF, 11)
+    p = _params(man, t, t, 0 * t)
+    x = vehicle.initial_state(22.0)
+    x[L.IX] = man.X0
+    x[L.IY] = man.Y_max                    # on the reference: inside
+    g = M.corridor_and_bounds(x, np.zeros(2), 0.0, p)
+    assert np.all(g[:2] < 0) and np.all(g[2:] < 0)
+    x[L.IY] = man.Y_max + 1.5 * man.Y_offset  # above the upper bound
+    g = M.corridor_and_bounds(x, np.array([man.u0_max + 1, 0.0]), 0.0, p)
+    assert g[0] == pytest.approx(0.5 * man.Y_offset) and g[1] < 0 and g[2] == pytest.approx(1)
+    x = vehicle.initial_state(22.0)
+    assert np.allclose(M.exit_conditions(x, p), 0.0)
+    x[L.IPSI] = 0.1
+    assert M.exit_conditions(x, p)[1] == pytest.approx(22.0 * np.sin(0.1))
+
+
+def test_bad_inputs(man):
+    with pytest.raises(ValueError, match="sigma"):
+        M.DoubleLaneChange(sigma=-1.0)
+    with pytest.raises(ValueError, match="task"):
+        M.vehicle_problem(vehicle.rhs10, vehicle.initial_state(22.0), TF,
+                          vehicle.make_params(None, TF, TAU), man, task="drift")
+    with pytest.raises(ValueError, match="t_ref"):
+        M.manoeuvre_block(man, [0.0, 0.1, 0.3], [0, 1, 2], [0, 0, 0])
+
+
+@pytest.mark.parametrize("task", ["tracking", "roll"])
+def test_vehicle_gradient_matches_central_differences(man, task):
+    t = np.arange(N + 1) * TAU
+    df = np.radians(2.0) * np.sin(np.pi * t / TF)
+    vp = vehicle.make_params(df, TF, TAU, 1.0, "ARS+TVD")
+    x0 = vehicle.initial_state(22.0)
+    prob = M.vehicle_problem(vehicle.rhs10, x0, TF, vp, man.replace(Y_offset=0.3, X0=20.0,
+                                                                     sigma=8.0), task)
+    d = bptt.discretize(prob, N, order=1, jacobian="central")
+    rng = np.random.default_rng(7)
+    u = 0.5 * rng.standard_normal((N, 2))
+    G = d.gradient(u)
+    idx = [(int(i), int(j)) for i, j in zip(rng.integers(0, N, 12), rng.integers(0, 2, 12))]
+    for i, j in idx:
+        h = 1e-5
+        up, um = u.copy(), u.copy()
+        up[i, j] += h
+        um[i, j] -= h
+        fd = (d.cost(up) - d.cost(um)) / (2 * h)
+        assert abs(G[i, j] - fd) <= 1e-5 * np.abs(G).max() + 1e-9, (i, j, G[i, j], fd)
+
+
+def test_metrics_against_hand_computation():
+    t = np.linspace(0, 2, 201)
+    rec = {"t": t, "X": 20 * t, "Y": 0.1 * np.ones_like(t), "U": 20 + 0 * t,
+           "beta": np.radians(2) * np.sin(t), "ay": 9.81 * 0.5 * np.cos(t),
+           "phi": np.radians(-3) * t / 2, "dT": 1000 * np.ones_like(t), "delta_r": 0 * t}
+    ref = {"t": t, "X": 20 * t, "Y": 0 * t}
+    m = paper.metrics(rec, ref)
+    assert m["rms_ey_m"] == pytest.approx(0.1)
+    assert m["peak_ey_m"] == pytest.approx(0.1)
+    assert m["peak_ay_g"] == pytest.approx(0.5)
+    assert m["peak_roll_deg"] == pytest.approx(3.0)
+    assert m["int_dT2_kNm2s"] == pytest.approx(2.0)
+    assert m["peak_beta_deg"] == pytest.approx(2.0, rel=1e-5)  # sin t peaks at pi/2 < 2
