@@ -8,6 +8,7 @@ set -euo pipefail
 book=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 root=$(dirname "$book")
 vendor=$book/_widgets   # gitignored; copied to _build/html/_static/ (html_static_path)
+html_manager=1.0.15 requirejs=2.3.8 mathjax=3.2.2   # npm versions
 
 # 1. JavaScript the pages load, unpacked from npm so nothing comes from a CDN:
 #    the ipywidgets renderer (embed-amd.js), require.js and MathJax 3.
@@ -20,16 +21,16 @@ vendor_js() {
     echo "build.sh: vendoring JavaScript from npm into $vendor"
     local tmp
     tmp=$(mktemp -d)
-    (cd "$tmp" && npm pack --silent @jupyter-widgets/html-manager@1.0.15 requirejs@2.3.8 mathjax@3.2.2 >/dev/null)
+    (cd "$tmp" && npm pack --silent "@jupyter-widgets/html-manager@$html_manager" "requirejs@$requirejs" "mathjax@$mathjax" >/dev/null)
     local t
     for t in "$tmp"/*.tgz; do
         mkdir "${t%.tgz}" && tar xzf "$t" -C "${t%.tgz}"
     done
-    local out=$tmp/out mj=$tmp/mathjax-3.2.2/package/es5
+    local out=$tmp/out mj=$tmp/mathjax-$mathjax/package/es5
     mkdir -p "$out/mathjax/es5/output"
-    cp -r "$tmp"/jupyter-widgets-html-manager-1.0.15/package/dist/. "$out/"
+    cp -r "$tmp/jupyter-widgets-html-manager-$html_manager/package/dist/." "$out/"
     rm -f "$out"/*.map
-    cp "$tmp"/requirejs-2.3.8/package/require.js "$out/"
+    cp "$tmp/requirejs-$requirejs/package/require.js" "$out/"
     # MathJax: the combined TeX+CHTML component plus what it loads on demand.
     cp -r "$mj/tex-mml-chtml.js" "$mj/input" "$mj/a11y" "$mj/ui" "$mj/sre" "$out/mathjax/es5/"
     cp -r "$mj/output/chtml" "$mj/output/chtml.js" "$out/mathjax/es5/output/"
