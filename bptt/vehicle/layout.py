@@ -63,7 +63,9 @@ P_MU = 38         # road friction: scales the friction coefficients (lambda_mu)
 P_LKYF = 39       # cornering-stiffness scaling lambda_Kya, front tyres
 P_LKYR = 40       # cornering-stiffness scaling lambda_Kya, rear tyres
 P_MIRROR = 41     # 1.0: right tyres are mirror images of the left ones
-P_TYRE = 42       # first MF coefficient (offsets T_* below)
+P_KV = 42         # speed-hold gain: drive torque += K_v (U_set - u), N m s/m (0 = off)
+P_VSET = 43       # speed-hold set point U_set, m/s
+P_TYRE = 44       # first MF coefficient (offsets T_* below)
 
 #: MF 5.2 coefficients stored in p[P_TYRE + T_*], camber terms omitted (gamma = 0)
 TYRE_COEFFS = (

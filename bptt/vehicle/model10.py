@@ -135,7 +135,7 @@ def _eval10(x, u, t, p, xd, out, want):
 
     # --- wheels and differential
     dTe = diff_transfer(dT, om_rl, om_rr, p)
-    Td = 0.5 * p[L.P_TDRIVE]
+    Td = 0.5 * (p[L.P_TDRIVE] + p[L.P_KV] * (p[L.P_VSET] - ug))
     iwf = p[L.P_IWF]
     iwr = p[L.P_IWR]
     xd[L.IOM_FL] = wheel_accel(0.0, fw_fl, Fz_fl, om_fl, iwf, p)

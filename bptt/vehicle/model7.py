@@ -70,7 +70,7 @@ def _eval7(x, u, t, p, xd, out, want):
     Fx_rr, Fy_rr, fw_rr, k_rr, ta_rr = corner(U + R * yr, V - R * b, dr, om_rr, Fz_rr, p,
                                               lkr, mu, True)
     dTe = diff_transfer(dT, om_rl, om_rr, p)
-    Td = 0.5 * p[L.P_TDRIVE]
+    Td = 0.5 * (p[L.P_TDRIVE] + p[L.P_KV] * (p[L.P_VSET] - U))
     iwf = p[L.P_IWF]
     iwr = p[L.P_IWR]
     xd[L.J_OM_FL] = wheel_accel(0.0, fw_fl, Fz_fl, om_fl, iwf, p)

@@ -157,9 +157,11 @@ class VehicleParams:
     k_spring_rear: float = _f(37130.0, "[CH] DoubleWishbone.cpp:69, read as wheel rate")
     c_damper_front: float = _f(4352.5, "[CH] MacPhersonStrut.cpp:60 (linearised)")
     c_damper_rear: float = _f(5810.4, "[CH] DoubleWishbone.cpp:72")
-    k_arb_front: float = _f(52360.0, "fitted: 2.0 deg roll at 0.6 g (SAE 2007-01-0817 via "
-                                    "[CH] Vehicle.cpp:18) with Chrono's 69/31 split")
-    k_arb_rear: float = _f(23524.0, "fitted, as k_arb_front")
+    k_arb_front: float = _f(43633.0, "estimate: total 75,884 N m/rad fitted to 2.0 deg roll at "
+                                    "0.6 g (SAE 2007-01-0817 via [CH] Vehicle.cpp:18, sheet); "
+                                    "split 57.5/42.5 = midpoint of Chrono's 69/31 bar-torsion "
+                                    "split and its 46/54 axle-converted split")
+    k_arb_rear: float = _f(32251.0, "estimate, see k_arb_front")
     # wheels and driveline
     Iw_front: float = _f(1.3, "estimate: wheel 0.42 + tyre 0.68 [CH-S19] + brake disc 0.18")
     Iw_rear: float = _f(1.6, "estimate: 1.3 + 0.3 driveline share at the wheel "
@@ -170,6 +172,9 @@ class VehicleParams:
     rho_air: float = _f(1.2, "standard air")
     g: float = _f(9.81, "standard gravity")
     drive_torque: float = _f(0.0, "choice: coasting, as the paper's car (22 -> ~20.5 m/s)")
+    speed_hold_gain: float = _f(0.0, "choice: 0 = off; > 0 adds K_v (U_set - u) to the rear "
+                                     "drive torque (a 'driver' holding speed in test manoeuvres)")
+    speed_hold_target: float = _f(22.0, "set point of the speed hold, m/s")
     # actuators
     tau_actuator: float = _f(0.025, "paper Sec. V.A: first-order lags of 25 ms")
     k_tvd: float = _f(1.25, "paper Sec. V.A: TVD speed-ratio limit")
@@ -196,7 +201,7 @@ class VehicleParams:
                     "rho_air", "g", "tau_actuator", "scale_delta_r", "scale_dT",
                     "lambda_ky_front", "lambda_ky_rear", "v_eps", "omega_rr_eps", "Fz_eps",
                     "omega_gate_eps", "dT_split_eps")
-        nonneg = ("m_u_front", "m_u_rear", "k_arb_front", "k_arb_rear", "f_roll", "CdA")
+        nonneg = ("speed_hold_gain", "speed_hold_target", "m_u_front", "m_u_rear", "k_arb_front", "k_arb_rear", "f_roll", "CdA")
         for f_ in fields(self):
             if f_.name in ("tyre", "mirror_right_tyres"):
                 continue
@@ -335,6 +340,8 @@ class VehicleParams:
         p[L.P_WRR] = self.omega_rr_eps
         p[L.P_VEPS] = self.v_eps
         p[L.P_FZEPS] = self.Fz_eps
+        p[L.P_KV] = self.speed_hold_gain
+        p[L.P_VSET] = self.speed_hold_target
         p[L.P_TACT] = self.tau_actuator
         p[L.P_ARS] = ars
         p[L.P_DIFF] = diff

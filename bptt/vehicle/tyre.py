@@ -51,8 +51,11 @@ def mf52(kappa, tana, Fz, p, lam_ky, mu):
     Ey = (p[o + L.T_PEY1] + p[o + L.T_PEY2] * dfz) * (1.0 - p[o + L.T_PEY3] * _sgn(ay))
     if Ey > 1.0:
         Ey = 1.0
-    Ky = p[o + L.T_PKY1] * Fz0 * np.sin(p[o + L.T_PKY4]
-                                        * np.arctan(Fz / (p[o + L.T_PKY2] * Fz0))) * lam_ky
+    yk = Fz / (p[o + L.T_PKY2] * Fz0)
+    if p[o + L.T_PKY4] == 2.0:          # sin(2 atan y) = 2y / (1 + y^2), the MF 5.2 case
+        Ky = p[o + L.T_PKY1] * Fz0 * (2.0 * yk / (1.0 + yk * yk)) * lam_ky
+    else:
+        Ky = p[o + L.T_PKY1] * Fz0 * np.sin(p[o + L.T_PKY4] * np.arctan(yk)) * lam_ky
     By = Ky / (Cy * Dy)
     by = By * ay
     Fy0 = Dy * np.sin(Cy * np.arctan(by - Ey * (by - np.arctan(by)))) \
@@ -67,8 +70,11 @@ def mf52(kappa, tana, Fz, p, lam_ky, mu):
     S = p[o + L.T_RHX1]
     bs = Bxa * (tana + S)
     b0 = Bxa * S
-    Gx = np.cos(Cxa * np.arctan(bs - Exa * (bs - np.arctan(bs)))) \
-        / np.cos(Cxa * np.arctan(b0 - Exa * (b0 - np.arctan(b0))))
+    if Exa == 0.0:                      # skip the curvature term when it vanishes
+        Gx = np.cos(Cxa * np.arctan(bs)) / np.cos(Cxa * np.arctan(b0))
+    else:
+        Gx = np.cos(Cxa * np.arctan(bs - Exa * (bs - np.arctan(bs)))) \
+            / np.cos(Cxa * np.arctan(b0 - Exa * (b0 - np.arctan(b0))))
     r = p[o + L.T_RBY2] * (tana - p[o + L.T_RBY3])
     Byk = p[o + L.T_RBY1] / np.sqrt(1.0 + r * r)
     Cyk = p[o + L.T_RCY1]
@@ -78,8 +84,13 @@ def mf52(kappa, tana, Fz, p, lam_ky, mu):
     S = p[o + L.T_RHY1] + p[o + L.T_RHY2] * dfz
     bs = Byk * (kappa + S)
     b0 = Byk * S
-    Gy = np.cos(Cyk * np.arctan(bs - Eyk * (bs - np.arctan(bs)))) \
-        / np.cos(Cyk * np.arctan(b0 - Eyk * (b0 - np.arctan(b0))))
+    if Eyk == 0.0:
+        Gy = np.cos(Cyk * np.arctan(bs)) / np.cos(Cyk * np.arctan(b0))
+    else:
+        Gy = np.cos(Cyk * np.arctan(bs - Eyk * (bs - np.arctan(bs)))) \
+            / np.cos(Cyk * np.arctan(b0 - Eyk * (b0 - np.arctan(b0))))
+    if p[o + L.T_RVY1] == 0.0 and p[o + L.T_RVY2] == 0.0:
+        return Gx * Fx0, Gy * Fy0
     r = p[o + L.T_RVY4] * tana
     SVyk = muy * Fz * (p[o + L.T_RVY1] + p[o + L.T_RVY2] * dfz) / np.sqrt(1.0 + r * r) \
         * np.sin(p[o + L.T_RVY5] * np.arctan(p[o + L.T_RVY6] * kappa))

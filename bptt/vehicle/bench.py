@@ -1,0 +1,107 @@
+"""Vehicle benchmark: ``python -m bptt.vehicle.bench``.
+
+Prints medians over repeats of: one right-hand-side evaluation (10-DOF and 7-DOF),
+one forward-difference Jacobian [df/dx, df/du] (n_x + n_u + 1 evaluations, the
+base point included) and a passive 6 s manoeuvre at tau = 3 ms (N = 2000, Euler)
+through ``bptt.discretize(...).simulate``.  Not a test.
+"""
+
+import time
+
+import numpy as np
+from numba import njit
+
+from . import layout as L
+from .model7 import rhs7
+from .model10 import rhs10
+from .params import VehicleParams
+from .sim import initial_state, initial_state7, make_params, make_problem
+
+
+@njit(cache=True)
+def _loop_rhs(fn, x, u, p, n):
+    s = 0.0
+    for i in range(n):
+        s += fn(x, u, 1e-6 * i, p)[0]
+    return s
+
+
+@njit(cache=True)
+def fd_jacobian(fn, x, u, t, p, J):
+    """Forward-difference Jacobian into J (n_x, n_x + n_u), base point included."""
+    f0 = fn(x, u, t, p)
+    nx = x.size
+    xx = x.copy()
+    uu = u.copy()
+    for j in range(nx):
+        h = 1e-7 * max(1.0, abs(x[j]))
+        xx[j] = x[j] + h
+        h = xx[j] - x[j]
+        f1 = fn(xx, u, t, p)
+        for i in range(nx):
+            J[i, j] = (f1[i] - f0[i]) / h
+        xx[j] = x[j]
+    for j in range(u.size):
+        h = 1e-7 * max(1.0, abs(u[j]))
+        uu[j] = u[j] + h
+        h = uu[j] - u[j]
+        f1 = fn(x, uu, t, p)
+        for i in range(nx):
+            J[i, nx + j] = (f1[i] - f0[i]) / h
+        uu[j] = u[j]
+
+
+@njit(cache=True)
+def _loop_jac(fn, x, u, p, J, n):
+    for i in range(n):
+        fd_jacobian(fn, x, u, 1e-6 * i, p, J)
+
+
+def _median_time(f, repeats=7):
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def main():
+    vp = VehicleParams()
+    tf, dt = 6.0, 0.003
+    df = lambda t: np.radians(2.0) * np.sin(np.pi * t / 3.0)  # noqa: E731
+    p = make_params(df, tf, dt, 1.0, "ARS+TVD", vp)
+    u = np.array([0.3, 0.2])
+    print("bptt.vehicle benchmark (median of 7 repeats)")
+    for name, fn, x in (("10-DOF", rhs10, initial_state(22.0, vp)),
+                        ("7-DOF", rhs7, initial_state7(22.0, vp))):
+        x = x.copy()
+        x[1] = 0.3
+        x[L.IR if name == "10-DOF" else L.J_R] = 0.2
+        n = 200_000
+        _loop_rhs(fn, x, u, p, 10)
+        t_rhs = _median_time(lambda: _loop_rhs(fn, x, u, p, n)) / n
+        J = np.empty((x.size, x.size + 2))
+        m = 20_000
+        _loop_jac(fn, x, u, p, J, 2)
+        t_jac = _median_time(lambda: _loop_jac(fn, x, u, p, J, m)) / m
+        print(f"  {name}: rhs {t_rhs * 1e6:7.3f} us (target <= 1 us)   "
+              f"FD Jacobian ({x.size}+2 columns) {t_jac * 1e6:7.2f} us (target <= 25 us)")
+    try:
+        import bptt
+        for model in ("10dof", "7dof"):
+            prob, N = make_problem(df, tf, dt, 1.0, 22.0, "none", vp, model)
+            disc = bptt.discretize(prob, N, order=1)
+            uu = np.zeros((N, 2))
+            disc.simulate(uu)
+            t_sim = _median_time(lambda: disc.simulate(uu))
+            print(f"  {model}: passive 6 s manoeuvre, tau = 3 ms, N = {N}, Euler: "
+                  f"{t_sim * 1e3:7.3f} ms (target <= 10 ms)")
+            t_grad = _median_time(lambda: disc.gradient(uu), repeats=3)
+            print(f"  {model}: one BPTT gradient (FD Jacobians + adjoint): {t_grad * 1e3:7.2f} ms")
+    except (ImportError, AttributeError) as exc:   # pragma: no cover
+        print("  core package not available:", exc)
+
+
+if __name__ == "__main__":
+    main()
