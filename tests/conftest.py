@@ -79,6 +79,29 @@ def nl_final(x, p):
     return out
 
 
+@njit(cache=True)
+def nl_jacobian(x, u, t, p):
+    """Analytic [d phi/dx, d phi/du] of nl_dynamics, derived by hand."""
+    J = np.zeros((3, 5))
+    J[0, 1] = 1.0
+    J[0, 3] = 0.3 * np.sin(2.0 * t)
+    J[1, 0] = -np.cos(x[0])
+    J[1, 1] = -0.2
+    J[1, 2] = -u[0] * np.sin(x[2])
+    J[1, 3] = np.cos(x[2])
+    J[1, 4] = 0.2 * u[1]
+    J[2, 0] = -0.5 * x[1]
+    J[2, 1] = -0.5 * x[0]
+    J[2, 4] = 1.0
+    return J
+
+
+@njit(cache=True)
+def nl_jacobian_time_frozen(x, u, t, p):
+    """A deliberately wrong Jacobian (t frozen at 0): the analytic mode must use it."""
+    return nl_jacobian(x, u, 0.0, p)
+
+
 def make_nonlinear(**overrides) -> bptt.Problem:
     kw = dict(running_cost=nl_running, terminal_cost=nl_terminal, inequality=nl_inequality,
               equality=nl_equality, final=nl_final, params=NL_PARAMS, **NL_WEIGHTS)

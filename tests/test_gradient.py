@@ -4,7 +4,8 @@ import pytest
 
 import bptt
 from conftest import (NL_X0, _penalised_running, fd_gradient, make_lq, make_nonlinear, max_rel,
-                      nl_dynamics, penalised_terminal, test_control)
+                      nl_dynamics, nl_jacobian, nl_jacobian_time_frozen, penalised_terminal,
+                      test_control)
 
 N_GRAD = 40
 
@@ -45,6 +46,36 @@ def test_adjoint_analytic_on_lq_matches_fd(k):
     # analytic and central-FD Jacobians give the same gradient on this linear plant
     dc = bptt.discretize(pr, N, order=k, jacobian="central")
     assert max_rel(d.gradient(u), dc.gradient(u)) <= 1e-8
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_adjoint_analytic_on_nonlinear_matches_fd(k):
+    """Analytic dynamics rows at every RK4 stage point/time of the start-up, too."""
+    pr = make_nonlinear(dynamics_jacobian=nl_jacobian)
+    u = test_control(N_GRAD, seed=400 + k)
+    d = bptt.discretize(pr, N_GRAD, order=k, jacobian="analytic")
+    G = d.gradient(u)
+    assert max_rel(G, fd_gradient(d.cost, u)) <= 1e-6
+    assert max_rel(d.gradient(u, method="paper"), G) <= 1e-10
+    # the analytic callable is really what is used: a wrong one gives a wrong gradient
+    bad = bptt.discretize(make_nonlinear(dynamics_jacobian=nl_jacobian_time_frozen), N_GRAD,
+                          order=k, jacobian="analytic")
+    assert max_rel(bad.gradient(u), G) > 1e-3
+
+
+def test_analytic_jacobian_callable_matches_fd():
+    r = np.random.default_rng(9)
+    for _ in range(5):
+        x, u, t = r.standard_normal(3), r.standard_normal(2), float(r.random())
+        z = np.concatenate([x, u])
+        ref = np.empty((3, 5))
+        for j in range(5):
+            zp, zm = z.copy(), z.copy()
+            zp[j] += 1e-6
+            zm[j] -= 1e-6
+            ref[:, j] = (nl_dynamics.py_func(zp[:3], zp[3:], t, None)
+                         - nl_dynamics.py_func(zm[:3], zm[3:], t, None)) / 2e-6
+        np.testing.assert_allclose(nl_jacobian.py_func(x, u, t, None), ref, atol=1e-8)
 
 
 @pytest.mark.parametrize("k, N", [(1, 1), (2, 2), (3, 3), (4, 4), (6, 6), (3, 4), (5, 7)])
