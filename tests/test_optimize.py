@@ -313,3 +313,38 @@ def test_bad_disc_and_u0(lq_disc):
     u[3] = np.nan
     with pytest.raises(ValueError, match="u must be finite"):
         bptt.minimize(lq_disc, u)
+
+
+@njit(cache=True)
+def decay_no_control(x, u, t, p):
+    out = np.empty(1)
+    out[0] = -x[0] + 0.0 * u[0]
+    return out
+
+
+@njit(cache=True)
+def square_terminal(x, p):
+    return x[0] * x[0]
+
+
+@pytest.mark.parametrize("method", ["dai-yuan", "fletcher-reeves", "polak-ribiere",
+                                    "hestenes-stiefel", "momentum", "gd", "l-bfgs-b"])
+def test_exactly_zero_gradient_does_not_break_the_iteration(method):
+    """A cost that does not depend on u has g = 0 exactly (this also happens in practice
+    when forward differences round to zero near an optimum, cf. the sqrt problem above).
+    Every method must return the finite u0 instead of producing a NaN direction."""
+    pr = bptt.Problem(decay_no_control, [1.0], 1.0, 1, terminal_cost=square_terminal)
+    d = bptt.discretize(pr, 10)
+    u0 = np.full((10, 1), 0.3)
+    np.testing.assert_array_equal(d.gradient(u0), 0.0)
+    res = bptt.minimize(d, u0, method=method, max_iter=5)
+    np.testing.assert_array_equal(res.u, u0)
+    assert res.cost == d.cost(u0)
+
+
+def test_fletcher_reeves_on_the_sqrt_problem_does_not_raise():
+    pr = bptt.Problem(sqrt_dynamics, [0.0], 1.0, 1, terminal_cost=sqrt_terminal)
+    d = bptt.discretize(pr, 30)
+    res = bptt.minimize(d, np.zeros((30, 1)), method="fletcher-reeves", max_iter=60)
+    _check_best_iterate(d, res)
+    np.testing.assert_allclose(res.u, 2.75, atol=1e-3)
