@@ -55,7 +55,9 @@ def diff_transfer(dT, om_l, om_r, p):
     (k = 1.25 TVD, k = 1 ALSD: only to the slower wheel).  The condition is a C1
     smoothstep gate of width ``omega_gate_eps`` *inside* the allowed region, so it
     is exactly zero whenever the receiving wheel is at or beyond the limit; the
-    direction split uses a smooth positive part (exact at dT = 0)."""
+    direction split uses C1 (Huber) positive parts of +dT and -dT, so the sign of
+    the realised transfer is never the opposite of the command; away from zero it is
+    the command reduced by dT_split_eps/2."""
     if p[L.P_DIFF] == 0.0:
         return 0.0
     k = p[L.P_KDIFF]
@@ -63,9 +65,17 @@ def diff_transfer(dT, om_l, om_r, p):
     c = p[L.P_TEPS]
     g_r = smoothstep((k * om_l - om_r) / e)
     g_l = smoothstep((k * om_r - om_l) / e)
-    pos = 0.5 * (dT + np.sqrt(dT * dT + c * c) - c)
-    neg = dT - pos
-    return pos * g_r + neg * g_l
+    return _huber_pos(dT, c) * g_r - _huber_pos(-dT, c) * g_l
+
+
+@njit(cache=True, fastmath=False)
+def _huber_pos(x, c):
+    """C1 positive part: 0 for x <= 0, x^2/(2c) on [0, c], x - c/2 beyond."""
+    if x <= 0.0:
+        return 0.0
+    if x <= c:
+        return 0.5 * x * x / c
+    return x - 0.5 * c
 
 
 @njit(cache=True, fastmath=False)

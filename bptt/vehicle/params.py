@@ -191,7 +191,9 @@ class VehicleParams:
     v_eps: float = _f(0.5, "choice: slip-speed guard sqrt(Vx^2 + v_eps^2), m/s")
     omega_rr_eps: float = _f(1.0, "choice: tanh width of the rolling-resistance sign, rad/s")
     Fz_eps: float = _f(50.0, "choice: smoothing of the Fz >= 0 clamp, N")
-    omega_gate_eps: float = _f(0.5, "choice: C1 gate width of the differential logic, rad/s")
+    omega_gate_eps: float = _f(2.0, "choice: C1 gate width of the differential logic, rad/s; "
+                                      "narrower gates chatter at the TVD limit with Euler at "
+                                      "3 ms for transfers above ~1.5 kN m")
     dT_split_eps: float = _f(5.0, "choice: smoothing of the transfer direction split, N m")
 
     def __post_init__(self):

@@ -1,0 +1,302 @@
+"""Tests of the vehicle model (bptt.vehicle) against independent references."""
+
+import numpy as np
+import pytest
+
+from bptt import vehicle as v
+from bptt.vehicle import layout as L
+
+G = 9.81
+VP = v.VehicleParams()
+HOLD = VP.replace(speed_hold_gain=3000.0)     # "driver" holding 22 m/s
+
+
+# ------------------------------------------------------------------ parameters
+@pytest.mark.parametrize("name,value,msg", [
+    ("m_s", -3.0, "m_s must be > 0, got -3"),
+    ("Izz", 0.0, "Izz must be > 0"),
+    ("k_arb_front", -1.0, "k_arb_front must be >= 0"),
+    ("a_s", 3.0, "a_s must be < wheelbase"),
+    ("Ixz", 1e4, "Ixz must satisfy"),
+    ("R_wheel", float("nan"), "R_wheel must be a finite number"),
+])
+def test_params_validation(name, value, msg):
+    with pytest.raises(ValueError, match=msg):
+        VP.replace(**{name: value})
+
+
+def test_to_array_validation():
+    with pytest.raises(ValueError, match="mu must be > 0"):
+        VP.to_array(mu=0.0)
+    with pytest.raises(ValueError, match="actuators must be one of"):
+        VP.to_array(actuators="AWD")
+    with pytest.raises(ValueError, match="dt"):
+        VP.to_array(delta_f=np.zeros(3))
+    p = VP.to_array(mu=0.6, actuators="ALSD", delta_f=[0.0, 0.1], dt=0.5)
+    assert p[L.P_MU] == 0.6 and p[L.P_DIFF] == 1.0 and p[L.P_KDIFF] == 1.0
+    assert p[L.P_ARS] == 0.0
+    # delta_f read back by linear interpolation
+    assert v.delta_f_at(0.25, p) == pytest.approx(0.05)
+    assert v.delta_f_at(9.0, p) == pytest.approx(0.1)
+
+
+def test_understeer_gradient_in_range():
+    K = np.degrees(v.understeer_gradient(VP) * G)
+    assert 0.5 <= K <= 3.0
+
+
+# ------------------------------------------------------------------ tyre
+def test_tyre_cornering_stiffness_and_mirror():
+    Fz = 4000.0
+    a = 1e-5
+    _, fy_p = v.tyre_forces(0.0, a, Fz)
+    _, fy_m = v.tyre_forces(0.0, -a, Fz)
+    C_fd = -(fy_p - fy_m) / (2 * a)
+    # analytic C_alpha; the small shift PHY1 lowers the slope by < 1 %
+    assert C_fd == pytest.approx(v.cornering_stiffness(Fz), rel=1e-2)
+    k = np.linspace(-0.3, 0.3, 7)
+    al = np.linspace(-0.2, 0.2, 7)
+    fxl, fyl = v.tyre_forces(k[:, None], al[None, :], 3500.0, side="left")
+    fxr, fyr = v.tyre_forces(k[:, None], -al[None, :], 3500.0, side="right")
+    np.testing.assert_allclose(fxr, fxl, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fyr, -fyl, rtol=0, atol=1e-9)
+
+
+def test_tyre_friction_scales_with_mu():
+    a = np.radians(np.linspace(-30, 30, 601))
+    k = np.linspace(-0.5, 0.5, 601)
+    for mu in (1.0, 0.6):
+        _, fy = v.tyre_forces(0.0, a, 4000.0, mu=mu)
+        fx, _ = v.tyre_forces(k, 0.0, 4000.0, mu=mu)
+        # peak = D (+ vertical shift) of the sheet: mu_y ~ 0.99, mu_x = 1.21 at Fz0
+        assert np.abs(fy).max() / 4000.0 == pytest.approx(1.035 * mu, rel=0.03)
+        assert np.abs(fx).max() / 4000.0 == pytest.approx(1.21 * mu, rel=0.02)
+    # combined slip reduces the lateral force
+    _, fy0 = v.tyre_forces(0.0, 0.05, 4000.0)
+    _, fyc = v.tyre_forces(0.1, 0.05, 4000.0)
+    assert abs(fyc) < 0.8 * abs(fy0)
+
+
+# ------------------------------------------------------------------ symmetry
+_LAT = [L.IV, L.IP, L.IR, L.IPHI, L.IPSI, L.IY, L.IDR, L.IDT]
+_LAT7 = [L.J_V, L.J_R, L.J_PSI, L.J_Y, L.J_DR, L.J_DT]
+
+
+def _mirror(x, lat, wheels):
+    y = x.copy()
+    y[:, lat] *= -1
+    fl, fr, rl, rr = wheels
+    y[:, [fl, fr, rl, rr]] = x[:, [fr, fl, rr, rl]]
+    return y
+
+
+@pytest.mark.parametrize("model", ["10dof", "7dof"])
+def test_mirror_symmetry(model):
+    N = 1000
+    df = np.radians(4.0) * np.sin(np.linspace(0, 2 * np.pi, N + 1))
+    uc = np.column_stack([0.5 * np.sin(np.linspace(0, 9, N)), 1.5 * np.cos(np.linspace(0, 7, N))])
+    a = v.simulate(df, tf=3.0, dt=0.003, actuators="ARS+TVD", controls=uc, model=model)
+    b = v.simulate(-df, tf=3.0, dt=0.003, actuators="ARS+TVD", controls=-uc, model=model)
+    if model == "10dof":
+        m = _mirror(b.x, _LAT, (L.IOM_FL, L.IOM_FR, L.IOM_RL, L.IOM_RR))
+    else:
+        m = _mirror(b.x, _LAT7, (L.J_OM_FL, L.J_OM_FR, L.J_OM_RL, L.J_OM_RR))
+    scale = np.abs(a.x).max(axis=0)
+    scale[scale == 0] = 1.0
+    rel = np.abs(a.x - m).max(axis=0) / scale
+    assert rel.max() <= 1e-9
+    assert np.abs(a.Y).max() > 1.0 and np.abs(a.dT).max() > 100.0   # not trivially zero
+
+
+def test_straight_coasting():
+    r = v.simulate(lambda t: 0.0, tf=6.0, actuators="TVD")
+    for s in (r.V, r.r, r.phi, r.Y):
+        assert np.abs(s).max() == 0.0
+    assert np.all(np.diff(r.U) < 0) and r.U[-1] < 21.5
+    # no initial bounce: heave and pitch stay small (only the resistances pitch the body)
+    assert np.abs(r.x[:, L.IZ]).max() < 1e-3 and np.abs(r.theta).max() < np.radians(0.1)
+
+
+# ------------------------------------------------------------------ linear range
+def test_linear_gains_match_single_track():
+    delta = np.radians(0.6)
+    r = v.simulate(lambda t: delta * min(t / 0.3, 1.0), tf=6.0, params=HOLD)
+    assert np.abs(r.ay).max() <= 0.2 * G
+    sl = slice(-300, None)                 # last 0.9 s: steady
+    U = r.U[sl].mean()
+    gr, ga = v.steady_gains(U, VP)
+    assert r.r[sl].mean() / delta == pytest.approx(gr, rel=0.05)
+    assert r.ay[sl].mean() / delta == pytest.approx(ga, rel=0.05)
+
+
+# ------------------------------------------------------------------ ramp steer
+def _ramp(mu):
+    return v.simulate(lambda t: np.radians(1.0) * t, tf=15.0, mu=mu, params=HOLD)
+
+
+def test_ramp_steer_limits_and_roll_gradient():
+    r1, r6 = _ramp(1.0), _ramp(0.6)
+    peak1 = np.abs(r1.ay).max() / G
+    peak6 = np.abs(r6.ay).max() / G
+    assert 0.85 <= peak1 <= 1.05
+    assert peak6 / peak1 == pytest.approx(0.6, rel=0.12)
+    sel = (r1.ay > 0.05 * G) & (r1.ay < 0.4 * G)
+    roll_grad = np.polyfit(r1.ay[sel] / G, np.degrees(r1.phi[sel]), 1)[0]
+    assert 2.0 <= roll_grad <= 7.0
+    sel = (r1.ay > 0.02 * G) & (r1.ay < 0.2 * G)
+    us = np.degrees(r1.delta_f - VP.wheelbase * r1.r / r1.U)
+    K = np.polyfit(r1.ay[sel] / G, us[sel], 1)[0]
+    assert 0.5 <= K <= 3.0
+
+
+# ------------------------------------------------------------------ differentials
+def _p(actuators):
+    return VP.to_array(actuators=actuators)
+
+
+def test_diff_transfer_logic():
+    pt, pa, pn = _p("TVD"), _p("ALSD"), _p("none")
+    rng = np.random.default_rng(1)
+    for _ in range(400):
+        om_l, om_r = rng.uniform(20, 90, 2)
+        dT = rng.uniform(-3000, 3000)
+        assert v.diff_transfer(dT, om_l, om_r, pn) == 0.0
+        ta = v.diff_transfer(dT, om_l, om_r, pa)
+        # ALSD: only towards the slower wheel (positive = towards the right wheel)
+        if om_r >= om_l:
+            assert ta <= 0.0
+        if om_l >= om_r:
+            assert ta >= 0.0
+        tt = v.diff_transfer(dT, om_l, om_r, pt)
+        if om_r >= 1.25 * om_l:
+            assert tt <= 0.0
+        if om_l >= 1.25 * om_r:
+            assert tt >= 0.0
+    # inside the ratio limit (by more than the gate width) the TVD passes the command
+    assert v.diff_transfer(800.0, 60.0, 70.0, pt) == pytest.approx(800.0, abs=3.0)
+    assert v.diff_transfer(800.0, 70.0, 60.0, pa) == pytest.approx(800.0, abs=3.0)
+    assert v.diff_transfer(-800.0, 60.0, 70.0, pt) == pytest.approx(-800.0, abs=3.0)
+
+
+def test_positive_dT_gives_positive_yaw_moment():
+    x = v.initial_state(22.0)
+    x[L.IDT] = 800.0
+    p = _p("TVD")
+    xd = v.rhs10(x, np.zeros(2), 0.0, p)
+    # torque to the right rear wheel: it spins up, the left one down
+    assert xd[L.IOM_RR] > 0 > xd[L.IOM_RL]
+    r = v.simulate(lambda t: 0.0, tf=1.5, actuators="TVD",
+                   controls=np.full((500, 2), [0.0, 0.8]))
+    # the yaw moment builds up first (before the tyres' side forces answer) ...
+    assert r.out[30, L.O_MZ] > 100.0
+    # ... and the car turns left (ISO +z), an oversteering moment
+    assert r.r[-1] > 0.02 and np.all(r.r[5:] > 0)
+
+
+def test_tvd_ratio_limit_and_alsd_direction():
+    N = 1000
+    # large transfer on a wet road: the receiving wheel spins up to the limit
+    up = np.full((N, 2), [0.0, 1.5])
+    r = v.simulate(lambda t: 0.0, tf=3.0, mu=0.6, actuators="TVD", controls=up)
+    om = r.omega[:, 2:]
+    ratio = om.max(axis=1) / om.min(axis=1)
+    assert ratio.max() > 1.1                       # the limit is actually reached
+    assert ratio.max() <= 1.25 * (1 + 1e-3)
+    # ALSD in a left turn: the right (outer) wheel is faster -> only negative transfer
+    a = v.simulate(lambda t: np.radians(3.0) * min(t, 1.0), tf=3.0, actuators="ALSD",
+                   controls=np.full((N, 2), [0.0, 1.0]))
+    faster_right = a.omega[:, 3] > a.omega[:, 2]
+    assert faster_right[200:].all()
+    assert np.all(a.dT_eff[faster_right] <= 0.0)
+
+
+def test_config_none_ignores_controls():
+    uc = np.full((500, 2), [2.0, 2.0])
+    a = v.simulate(lambda t: 0.02, tf=1.5, controls=uc)
+    b = v.simulate(lambda t: 0.02, tf=1.5)
+    np.testing.assert_array_equal(a.x, b.x)
+    c = v.simulate(lambda t: 0.02, tf=1.5, actuators="ARS", controls=uc)
+    assert c.delta_r[-1] == pytest.approx(np.radians(2.0), rel=1e-3)   # 25 ms lag settled
+    assert np.all(c.dT == 0)
+
+
+# ------------------------------------------------------------------ Euler stability
+def _fd_jac(f, x, u, p):
+    n = x.size
+    J = np.empty((n, n))
+    for j in range(n):
+        h = 1e-6 * max(1.0, abs(x[j]))
+        xp, xm = x.copy(), x.copy()
+        xp[j] += h
+        xm[j] -= h
+        J[:, j] = (f(xp, u, 0.0, p) - f(xm, u, 0.0, p)) / (2 * h)
+    return J
+
+
+@pytest.mark.parametrize("U0", [15.0, 20.0, 25.0])
+def test_euler_stability_at_3ms(U0):
+    # linearise about a steady turn (~0.4 g) and straight running
+    for delta in (0.0, np.radians(1.5)):
+        p = VP.to_array(delta_f=[delta], dt=1.0)
+        r = v.simulate(lambda t: delta, tf=3.0, U0=U0)
+        x = r.x[-1]
+        lam = np.linalg.eigvals(_fd_jac(v.rhs10, x, np.zeros(2), p))
+        assert np.abs(1 + 0.003 * lam).max() < 1.0 + 1e-6
+
+
+# ------------------------------------------------------------------ 7-DOF vs 10-DOF
+def test_7dof_close_to_10dof():
+    df = lambda t: np.radians(2.0) * min(t / 0.5, 1.0)   # noqa: E731
+    a = v.simulate(df, tf=3.0, model="10dof")
+    b = v.simulate(df, tf=3.0, model="7dof")
+    assert b.r[-1] == pytest.approx(a.r[-1], rel=0.08)
+    assert b.ay[-1] == pytest.approx(a.ay[-1], rel=0.08)
+
+
+# ------------------------------------------------------------------ with the core
+from numba import njit  # noqa: E402
+
+
+@njit(cache=True)
+def _track_cost(x, u, t, p):
+    # reference lane offset Y_R(t) (a smooth 1 m step) and X_R = 22 t
+    yr = 0.5 * (1.0 - np.cos(np.pi * min(t / 1.2, 1.0)))
+    ex = x[L.IX] - 22.0 * t
+    ey = x[L.IY] - yr
+    return 1.0 * ex * ex + 10.0 * ey * ey
+
+
+def _tracking_disc(N=300, tf=0.9, jacobian="forward"):
+    bptt = pytest.importorskip("bptt")
+    if not hasattr(bptt, "discretize"):
+        pytest.skip("core package not available")
+    prob, N = v.make_problem(lambda t: np.radians(1.0) * min(t / 0.3, 1.0), tf=tf, dt=tf / N,
+                             actuators="ARS+TVD", running_cost=_track_cost)
+    return bptt, bptt.discretize(prob, N, order=1, jacobian=jacobian)
+
+
+@pytest.mark.parametrize("jacobian,tol", [("central", 1e-5), ("forward", 1e-4)])
+def test_gradient_matches_central_differences(jacobian, tol):
+    bptt, disc = _tracking_disc(jacobian=jacobian)
+    rng = np.random.default_rng(0)
+    u = 0.3 * rng.standard_normal((disc.N if hasattr(disc, "N") else 300, 2))
+    g = disc.gradient(u)
+    d = rng.standard_normal(u.shape)
+    h = 1e-5      # the FD truncation error of the cost itself is ~1e-5 at h = 1e-4
+    fd = (disc.cost(u + h * d) - disc.cost(u - h * d)) / (2 * h)
+    print(jacobian, "directional rel. error", abs(np.sum(g * d) - fd) / abs(fd))
+    assert np.sum(g * d) == pytest.approx(fd, rel=tol)
+    # a few single entries as well
+    for (i, j) in [(10, 0), (150, 1), (280, 0)]:
+        e = np.zeros_like(u)
+        e[i, j] = 1.0
+        fd = (disc.cost(u + h * e) - disc.cost(u - h * e)) / (2 * h)
+        assert g[i, j] == pytest.approx(fd, rel=tol, abs=1e-9 * abs(g).max())
+
+
+def test_dai_yuan_reduces_tracking_cost():
+    bptt, disc = _tracking_disc()
+    u0 = np.zeros((300, 2))
+    res = bptt.minimize(disc, u0, method="dai-yuan", step="supersab", max_iter=20)
+    print("DY 20 iterations: cost", disc.cost(u0), "->", res.cost)
+    assert res.cost < 0.5 * disc.cost(u0)
