@@ -19,11 +19,13 @@ __all__ = ["minimize", "OptimizeResult", "BETA_RULES"]
 
 
 def _beta_fletcher_reeves(g_new, g, d):
-    return g_new @ g_new / (g @ g)
+    den = g @ g
+    return g_new @ g_new / den if den > 0.0 else 0.0
 
 
 def _beta_polak_ribiere(g_new, g, d):
-    return max(0.0, g_new @ (g_new - g) / (g @ g))  # PR+: never negative
+    den = g @ g
+    return max(0.0, g_new @ (g_new - g) / den) if den > 0.0 else 0.0  # PR+: never negative
 
 
 def _beta_hestenes_stiefel(g_new, g, d):
@@ -246,7 +248,7 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
             b_used = beta
         else:
             b_used = rule(g_new, g, d)
-        b_used = min(b_used, beta_max)
+        b_used = min(b_used, beta_max) if np.isfinite(b_used) else 0.0
         d = -g_new + b_used * d
         if d @ g_new >= 0.0:                    # not a descent direction: restart
             d = -g_new
@@ -258,6 +260,9 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
         hist.add(J, gn, eta, b_used, time.perf_counter() - t0, True)
         bar.update(1)
         bar.set_postfix(J=f"{J:.6g}", refresh=False)
+        if gn == 0.0:
+            message = f"converged: the gradient is exactly zero after {it} iterations"
+            break
         if gtol > 0 and gn <= gtol * g0:
             message = f"converged: |g| <= {gtol:g} |g0| after {it} iterations"
             break

@@ -24,7 +24,7 @@ __all__ = ["Problem"]
 
 def _as_finite_vector(value, name: str) -> np.ndarray:
     try:
-        arr = np.ascontiguousarray(value, dtype=np.float64)
+        arr = np.array(value, dtype=np.float64, copy=True, order="C")
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be a 1-D array of floats, got {type(value).__name__}") from exc
     if arr.ndim != 1:
@@ -48,7 +48,7 @@ def _weights(value, count: int, name: str) -> np.ndarray:
     if isinstance(value, numbers.Real):
         w = np.full(count, float(value))
     else:
-        w = np.ascontiguousarray(value, dtype=np.float64)
+        w = np.array(value, dtype=np.float64, copy=True, order="C")
         if w.shape != (count,):
             raise ValueError(
                 f"{name} must be a scalar or an array of shape ({count},), got shape {w.shape}")
@@ -111,7 +111,7 @@ class Problem:
         if params is None:
             params = np.zeros(0)
         try:
-            self.params = np.ascontiguousarray(params, dtype=np.float64)
+            self.params = np.array(params, dtype=np.float64, copy=True, order="C")
         except (TypeError, ValueError) as exc:
             raise TypeError("params must be a 1-D float array (the kernels are compiled "
                             f"for float64[::1]), got {type(params).__name__}") from exc
@@ -168,13 +168,15 @@ class Problem:
 
     def functions(self):
         """The seven callables in kernel order, with package defaults for absent ones."""
+        def pick(fn, default):
+            return default if fn is None else fn
         return (self.dynamics,
-                self.running_cost or sig.no_running_cost,
-                self.inequality or sig.no_constraint,
-                self.equality or sig.no_constraint,
-                self.terminal_cost or sig.no_terminal_cost,
-                self.final or sig.no_final,
-                self.dynamics_jacobian or sig.no_jacobian)
+                pick(self.running_cost, sig.no_running_cost),
+                pick(self.inequality, sig.no_constraint),
+                pick(self.equality, sig.no_constraint),
+                pick(self.terminal_cost, sig.no_terminal_cost),
+                pick(self.final, sig.no_final),
+                pick(self.dynamics_jacobian, sig.no_jacobian))
 
     def with_params(self, params) -> "Problem":
         """A copy of this problem with other parameters (same callables and weights)."""
