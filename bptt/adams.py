@@ -122,3 +122,21 @@ def extended_jacobians(X: np.ndarray, U: np.ndarray, tau: float, k: int):
         Ut[q * n:(q + 1) * n] = tau * a[q] * U
     Xt[:n, :n] += np.eye(n)
     return Xt, Ut
+
+
+def tail_weights(k: int) -> tuple[Fraction, ...]:
+    """Total weight, in units of tau, that eq. (15) gives the slopes ``f(N-1), f(N-2), ...``.
+
+    The slope ``f(i)`` enters the steps ``i .. i+k-1``; near the end of the
+    horizon only the first ``N - i`` of them exist, so ``f(N-q)`` carries the
+    partial sum ``a_1 + ... + a_q`` (interior slopes carry the full sum 1).
+    For ``k >= 4`` some partial sums are negative: the running cost
+    (integrated as the state ``x_{n+1}``, eq. (11)) then *rewards* large
+    penalties or control costs at those steps, and the discrete problem can
+    be unbounded below.
+
+    >>> [str(w) for w in tail_weights(4)]
+    ['55/24', '-1/6', '11/8', '1']
+    """
+    a = adams_bashforth_fractions(k)
+    return tuple(sum(a[:q], Fraction(0)) for q in range(1, k + 1))

@@ -75,8 +75,12 @@ def record(x, u, t, p, actuators) -> dict:
             "dT": x[:, L.IDT], "u": np.asarray(u), "actuators": actuators}
 
 
-def metrics(rec: dict, ref: dict | None) -> dict:
-    """The figures of the results file for one trajectory."""
+def metrics(rec: dict, ref: dict | None, t_split: float = 3.0) -> dict:
+    """The figures of the results file for one trajectory.
+
+    Tracking errors are split at ``t_split`` (the middle of the manoeuvre,
+    ``X0 / U0``) into the first lane change and the return.
+    """
     t = rec["t"]
     m = {"peak_beta_deg": float(np.degrees(np.max(np.abs(rec["beta"])))),
          "peak_ay_g": float(np.max(np.abs(rec["ay"])) / 9.81),
@@ -87,8 +91,11 @@ def metrics(rec: dict, ref: dict | None) -> dict:
     if ref is not None:
         ey = rec["Y"] - np.interp(t, ref["t"], ref["Y"])
         ex = rec["X"] - np.interp(t, ref["t"], ref["X"])
+        first = t <= t_split
         m.update(rms_ey_m=float(np.sqrt(np.mean(ey ** 2))), peak_ey_m=float(np.max(np.abs(ey))),
-                 rms_e_m=float(np.sqrt(np.mean(ex ** 2 + ey ** 2))))
+                 rms_e_m=float(np.sqrt(np.mean(ex ** 2 + ey ** 2))),
+                 rms_ey_first_m=float(np.sqrt(np.mean(ey[first] ** 2))),
+                 rms_ey_second_m=float(np.sqrt(np.mean(ey[~first] ** 2))))
     return m
 
 
@@ -219,6 +226,8 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_fast=1.2, progre
     conv["dy_beta_1"] = {"beta_max": 1.0, "cost": res1.history["cost"]}
     results["convergence"] = _convergence_summary(conv, iterations)
     recs["convergence"] = {k: np.asarray(v["cost"]) for k, v in conv.items()}
+    log("Claim 7: accuracy of the discrete optimum against the Adams order")
+    results["adams_order"] = adams_order_accuracy()
     results["total_wall_time_s"] = round(time.perf_counter() - t_start, 1)
 
     with open(os.path.join(out, "results.json"), "w") as fh:
@@ -271,6 +280,142 @@ def _convergence_summary(conv, iterations):
                          iterations_to_dy400=int(hit[0]) if hit.size else None)
     out["target_cost_dy_beta1_at_M"] = float(target)
     return out
+
+
+def adams_order_accuracy(orders=(1, 2, 3, 4), N_lq=50, N_pr=100):
+    """Claim 7 on problems with known optima: |J*_N - J*| at a fixed step, per Adams order.
+
+    LQ (smooth optimum; continuous J* from the Riccati ODE) at ``tau = 1/N_lq``
+    and parallel reactions (J* = -0.573545, bound as a penalty of weight 1e3)
+    at ``tau = 1/N_pr``; each discrete problem is solved to convergence by
+    L-BFGS-B with the exact gradient.
+    """
+    from . import examples as ex
+    lq = ex.linear_quadratic([[0.0, 1.0], [-1.0, 0.5]], [[0.0], [1.0]], np.diag([1.0, 0.5]),
+                             [[0.2]], np.diag([2.0, 1.0]), x0=[1.0, -0.5], tf=1.0)
+    J_lq = ex.lq_continuous_optimum(lq)
+    pr = ex.parallel_reactions(weight=1e3)
+    out = {"lq": {"tau": 1.0 / N_lq, "J_exact": J_lq, "error": {}, "unbounded": []},
+           "parallel_reactions": {"tau": 1.0 / N_pr, "J_exact": ex.PARALLEL_REACTIONS_J,
+                                  "error": {}, "unbounded": []}}
+    for k in orders:
+        # k >= 4: negative tail weights (bptt.adams.tail_weights) can make the discrete
+        # problem unbounded below; a physically impossible optimum flags it.
+        d = discretize(lq, N_lq, order=k, jacobian="analytic")
+        r = minimize(d, np.zeros((N_lq, 1)), method="l-bfgs-b", max_iter=500)
+        if np.isfinite(r.cost) and r.cost >= 0.0:
+            out["lq"]["error"][str(k)] = abs(r.cost - J_lq)
+        else:
+            out["lq"]["unbounded"].append(k)
+        d = discretize(pr, N_pr, order=k, jacobian="central")
+        r = minimize(d, np.ones((N_pr, 1)), method="l-bfgs-b", max_iter=500)
+        x2 = float(r.x[-1, 1])
+        if np.isfinite(x2) and 0.0 <= x2 <= 1.0:
+            out["parallel_reactions"]["error"][str(k)] = abs(-x2 - ex.PARALLEL_REACTIONS_J)
+        else:
+            out["parallel_reactions"]["unbounded"].append(k)
+    return out
+
+
+def _verdict(ok, partly=False):
+    return "holds" if ok else ("partly" if partly else "does not")
+
+
+def claims(results) -> list:
+    """The claims of Sec. V.C checked against the measured numbers: list of dicts
+    with ``claim``, ``measured`` and ``verdict`` (holds / partly / does not)."""
+    c = results["cases"]
+    f1, f2, f3, f4, f5 = (c[k] for k in ("fig1", "fig2", "fig3", "fig4", "fig5"))
+    f6, f7, p06, p1 = c["fig6"], c["fig7"], c["passive_mu06"], c["passive_mu1"]
+    rows = []
+
+    def add(claim, measured, verdict):
+        rows.append({"claim": claim, "measured": measured, "verdict": verdict})
+
+    ok_track = f1["rms_ey_m"] < 0.25
+    ok_ay = 0.85 <= f1["peak_ay_g"] <= 1.1
+    add("1. Fig. 1 (ideal driver, mu = 1): accurate tracking, |a_y| saturates at about 1 g",
+        f"RMS lateral error {f1['rms_ey_m']:.3f} m (peak {f1['peak_ey_m']:.2f} m); "
+        f"peak |a_y| {f1['peak_ay_g']:.2f} g", _verdict(ok_track and ok_ay, ok_track or ok_ay))
+    ok = f3["rms_ey_m"] < 0.5 * p06["rms_ey_m"]
+    add("2a. ARS (Fig. 3, mu = 0.6): quite accurate tracking despite the wet road",
+        f"RMS error {f3['rms_ey_m']:.3f} m vs {p06['rms_ey_m']:.3f} m with no control",
+        _verdict(ok, f3["rms_ey_m"] < p06["rms_ey_m"]))
+    worse = f4["rms_ey_m"] > f3["rms_ey_m"]
+    beta_ratio = f4["peak_beta_deg"] / f3["peak_beta_deg"]
+    add("2b. TVD (Fig. 4): tracking somewhat worse than ARS; peak beta about 20 % higher",
+        f"RMS error {f4['rms_ey_m']:.3f} m (ARS {f3['rms_ey_m']:.3f} m); peak beta "
+        f"{f4['peak_beta_deg']:.2f} deg vs {f3['peak_beta_deg']:.2f} deg (x{beta_ratio:.2f})",
+        _verdict(worse and 1.1 <= beta_ratio <= 1.35, worse or beta_ratio > 1.0))
+    comparable = f2["rms_ey_m"] <= 1.3 * f3["rms_ey_m"]
+    less_dr = f2["int_dr2_deg2s"] < f3["int_dr2_deg2s"]
+    less_dT = f2["int_dT2_kNm2s"] < f4["int_dT2_kNm2s"]
+    add("2c. ARS+TVD (Fig. 2): tracking comparable to ARS, less control effort than either "
+        "actuator alone",
+        f"RMS error {f2['rms_ey_m']:.3f} m (ARS {f3['rms_ey_m']:.3f} m); int dr^2 "
+        f"{f2['int_dr2_deg2s']:.2f} vs {f3['int_dr2_deg2s']:.2f} deg^2 s (ARS); int dT^2 "
+        f"{f2['int_dT2_kNm2s']:.3f} vs {f4['int_dT2_kNm2s']:.3f} kN^2m^2 s (TVD)",
+        _verdict(comparable and less_dr and less_dT, comparable and (less_dr or less_dT)))
+    first_like = 0.7 <= f5["rms_ey_first_m"] / max(p06["rms_ey_first_m"], 1e-12) <= 1.3
+    second_better = f5["rms_ey_second_m"] < 0.8 * p06["rms_ey_second_m"]
+    add("2d. ALSD (Fig. 5): cannot correct the understeer of the first part (error like the "
+        "passive car); stabilises the second part",
+        f"RMS error first part {f5['rms_ey_first_m']:.3f} m vs passive "
+        f"{p06['rms_ey_first_m']:.3f} m; second part {f5['rms_ey_second_m']:.3f} m vs "
+        f"{p06['rms_ey_second_m']:.3f} m",
+        _verdict(first_like and second_better, first_like or second_better))
+    touches = f6["corridor_contacts"]
+    red = f6["peak_ay_g"] < 0.85 * f1["peak_ay_g"] and f6["peak_roll_deg"] < 0.85 * f1["peak_roll_deg"]
+    worse6 = f6["rms_ey_m"] > f1["rms_ey_m"]
+    add("3. Fig. 6 (roll minimisation, driver): touches the corridor at three points; large "
+        "reduction of a_y and roll; worse tracking",
+        f"{touches} contact episodes (max violation {f6['max_corridor_violation_m']:.3f} m); peak "
+        f"a_y {f6['peak_ay_g']:.2f} g vs {f1['peak_ay_g']:.2f} g, roll "
+        f"{f6['peak_roll_deg']:.2f} vs {f1['peak_roll_deg']:.2f} deg; RMS error "
+        f"{f6['rms_ey_m']:.2f} m vs {f1['rms_ey_m']:.2f} m",
+        _verdict(touches == 3 and red and worse6, red and worse6))
+    fell = (f7["peak_roll_deg"] < p1["peak_roll_deg"] and f7["peak_ay_g"] < p1["peak_ay_g"])
+    add("4. Fig. 7 (roll minimisation, TVD): understeer near the a_y peak, touches the inner "
+        "bound; r, a_y and roll fall against the passive car; worse tracking",
+        f"peak roll {f7['peak_roll_deg']:.2f} vs {p1['peak_roll_deg']:.2f} deg passive; peak a_y "
+        f"{f7['peak_ay_g']:.2f} vs {p1['peak_ay_g']:.2f} g; {f7['corridor_contacts']} contact "
+        f"episodes; RMS error {f7['rms_ey_m']:.2f} vs {p1['rms_ey_m']:.2f} m passive",
+        _verdict(fell and f7["corridor_contacts"] >= 1 and f7["rms_ey_m"] > p1["rms_ey_m"], fell))
+    order = p1["peak_roll_deg"] > f7["peak_roll_deg"] > f6["peak_roll_deg"]
+    add("5. Fig. 8: roll, a_y, r of passive car, TVD and ideal driver side by side (roll "
+        "falls from passive to TVD to the roll-minimising driver)",
+        f"peak roll {p1['peak_roll_deg']:.2f} / {f7['peak_roll_deg']:.2f} / "
+        f"{f6['peak_roll_deg']:.2f} deg", _verdict(order, f7["peak_roll_deg"] < p1["peak_roll_deg"]))
+    cv = results["convergence"]
+    gd_hit = cv["gd_constant"]["iterations_to_dy400"]
+    M = results["setting"]["iterations"]
+    gd_n = cv["gd_constant"]["n_iter"]
+    ratio = (gd_hit / M) if gd_hit else None
+    fast_hit = cv["dy_beta_fast"]["iterations_to_dy400"]
+    txt = (f"GD (constant eta = {cv['gd_constant']['eta']:.3g}) reached DY's cost after M = {M} "
+           + (f"in {gd_hit} iterations (x{ratio:.1f})" if gd_hit else f"never in {gd_n} iterations "
+              f"(final J {cv['gd_constant']['final_cost']:.4g} vs {cv['target_cost_dy_beta1_at_M']:.4g})")
+           + f"; DY with beta_max = {cv['dy_beta_fast']['beta_max']} reached it in "
+           + (f"{fast_hit} iterations" if fast_hit is not None else "more than M iterations"))
+    many = gd_hit is None and gd_n >= 10 * M or (ratio is not None and ratio >= 8)
+    add("6. Dai-Yuan CG needs about 10x fewer iterations than the plain gradient; beta_max "
+        "around 1.2 speeds convergence", txt,
+        _verdict(many and fast_hit is not None and fast_hit < M,
+                 many or (ratio is not None and ratio >= 3)))
+    ao = results["adams_order"]
+    lq = [ao["lq"]["error"][k] for k in sorted(ao["lq"]["error"])]
+    pr = [ao["parallel_reactions"]["error"][k] for k in sorted(ao["parallel_reactions"]["error"])]
+    mono_lq = all(b < a for a, b in zip(lq, lq[1:]))
+    mono_pr = all(b < a for a, b in zip(pr, pr[1:]))
+    unb = sorted(set(ao["lq"]["unbounded"]) | set(ao["parallel_reactions"]["unbounded"]))
+    add("7. Higher-order Adams methods give more accurate optima at the same step",
+        "LQ at tau = {:.3g}: ".format(ao["lq"]["tau"]) + ", ".join(
+            f"k={k}: {e:.2e}" for k, e in sorted(ao["lq"]["error"].items()))
+        + "; parallel reactions at tau = {:.3g}: ".format(ao["parallel_reactions"]["tau"])
+        + ", ".join(f"k={k}: {e:.2e}" for k, e in sorted(ao["parallel_reactions"]["error"].items()))
+        + (f"; unbounded below for k = {unb} (negative tail weights of eq. (15))" if unb else ""),
+        _verdict(mono_lq and mono_pr and not unb, mono_lq or mono_pr))
+    return rows
 
 
 def load(out="results"):
