@@ -116,3 +116,15 @@ def test_metrics_against_hand_computation():
     assert m["peak_roll_deg"] == pytest.approx(3.0)
     assert m["int_dT2_kNm2s"] == pytest.approx(2.0)
     assert m["peak_beta_deg"] == pytest.approx(2.0, rel=1e-5)  # sin t peaks at pi/2 < 2
+
+
+def test_driver_configuration_steers_with_u0():
+    """'driver': u[0] adds to the front road-wheel angle (1 unit = 1 deg); u[1] does nothing."""
+    n = 200
+    u = np.zeros((n, 2))
+    u[:, 0] = 1.5
+    u[:, 1] = 3.0
+    drv = vehicle.simulate(np.zeros(n + 1), tf=0.6, dt=0.003, actuators="driver", controls=u)
+    ref = vehicle.simulate(np.full(n + 1, np.radians(1.5)), tf=0.6, dt=0.003)
+    assert np.allclose(drv.x, ref.x, rtol=1e-12, atol=1e-12)
+    assert drv.r[-1] > 0.05  # a left turn

@@ -127,7 +127,11 @@ T_RVY5 = 45
 T_RVY6 = 46
 N_TYRE = len(TYRE_COEFFS)
 
-P_DF_N = P_TYRE + N_TYRE
+# --- "ideal driver": the front road-wheel angle becomes control u[0] -----------
+P_DRIVER = P_TYRE + N_TYRE   # 1.0: delta_f = signal(t) + p[P_SDF] * u[0]
+P_SDF = P_DRIVER + 1         # rad per unit of control u[0] in the driver configuration
+
+P_DF_N = P_SDF + 1
 P_DF_DT = P_DF_N + 1
 P_DF0 = P_DF_DT + 1
 N_CONST = P_DF_N

@@ -117,7 +117,7 @@ def _eval10(x, u, t, p, xd, out, want):
     Fz_rr = smooth_pos(fs_rr + mur * g + dur, fze)
 
     # --- tyres
-    df = delta_f_at(t, p)
+    df = delta_f_at(t, p) + p[L.P_DRIVER] * p[L.P_SDF] * u[0]  # driver: u[0] steers
     lkf = p[L.P_LKYF]
     lkr = p[L.P_LKYR]
     om_fl = x[L.IOM_FL]

@@ -54,7 +54,7 @@ def _eval7(x, u, t, p, xd, out, want):
     Fz_fr = smooth_pos(f0f + dff, fze)
     Fz_rl = smooth_pos(f0r - dfr, fze)
     Fz_rr = smooth_pos(f0r + dfr, fze)
-    df = delta_f_at(t, p)
+    df = delta_f_at(t, p) + p[L.P_DRIVER] * p[L.P_SDF] * u[0]  # driver: u[0] steers
     lkf = p[L.P_LKYF]
     lkr = p[L.P_LKYR]
     om_fl = x[L.J_OM_FL]

@@ -121,6 +121,8 @@ ACTUATOR_CONFIGS = {
     "TVD": (0.0, 1.0, 1.25),
     "ALSD": (0.0, 1.0, 1.0),
     "ARS+TVD": (1.0, 1.0, 1.25),
+    # the paper's "ideal driver": front steering optimised, no rear actuator
+    "driver": (0.0, 0.0, 1.25),
 }
 
 
@@ -180,6 +182,8 @@ class VehicleParams:
     k_tvd: float = _f(1.25, "paper Sec. V.A: TVD speed-ratio limit")
     scale_delta_r: float = _f(np.pi / 180.0, "choice: u[0] = 1 means 1 deg rear steer")
     scale_dT: float = _f(1000.0, "choice: u[1] = 1 means 1000 N m transfer")
+    scale_delta_f: float = _f(np.pi / 180.0,
+                              "choice: driver configuration, u[0] = 1 means 1 deg front steer")
     # tyres
     tyre: TyreMF52 = _f(TYRE_SET_A, "set A of the sheet (Pacejka 2006 Table A3.1)")
     lambda_ky_front: float = _f(1.0, "MF scaling, front")
@@ -200,7 +204,7 @@ class VehicleParams:
         positive = ("m_s", "Ixx", "Iyy", "Izz", "a_s", "wheelbase", "track_front",
                     "track_rear", "h_s", "h_u", "k_spring_front", "k_spring_rear",
                     "c_damper_front", "c_damper_rear", "Iw_front", "Iw_rear", "R_wheel",
-                    "rho_air", "g", "tau_actuator", "scale_delta_r", "scale_dT",
+                    "rho_air", "g", "tau_actuator", "scale_delta_r", "scale_dT", "scale_delta_f",
                     "lambda_ky_front", "lambda_ky_rear", "v_eps", "omega_rr_eps", "Fz_eps",
                     "omega_gate_eps", "dT_split_eps")
         nonneg = ("speed_hold_gain", "speed_hold_target", "m_u_front", "m_u_rear", "k_arb_front", "k_arb_rear", "f_roll", "CdA")
@@ -357,6 +361,8 @@ class VehicleParams:
         p[L.P_LKYR] = self.lambda_ky_rear
         p[L.P_MIRROR] = 1.0 if self.mirror_right_tyres else 0.0
         p[L.P_TYRE:L.P_TYRE + L.N_TYRE] = self.tyre.to_array()
+        p[L.P_DRIVER] = 1.0 if str(actuators).lower() == "driver" else 0.0
+        p[L.P_SDF] = self.scale_delta_f
         p[L.P_DF_N] = df.size
         p[L.P_DF_DT] = dt
         p[L.P_DF0:] = df

@@ -134,7 +134,8 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
     ----------
     delta_f : callable ``delta_f(t)`` (rad) or array of N or N+1 samples on the grid
     tf, dt : final time and step tau (s); N = tf/dt steps.
-    mu : road friction; actuators : "none", "ARS", "TVD", "ALSD", "ARS+TVD".
+    mu : road friction; actuators : "none", "ARS", "TVD", "ALSD", "ARS+TVD" or "driver"
+        (front steering = delta_f(t) + u[0] in units of scale_delta_f, the paper's ideal driver).
     controls : None (zeros) or array (N, 2) of [delta_r command, dT command] in the
         scaled units (default 1 deg and 1000 N m per unit).
     order : Adams-Bashforth order of :func:`bptt.discretize` (1 = explicit Euler).
