@@ -167,11 +167,22 @@ def test_diff_transfer_logic():
             assert ta <= 0.0
         if om_l >= om_r:
             assert ta >= 0.0
+        assert ta * dT >= 0.0                 # never against the command
         tt = v.diff_transfer(dT, om_l, om_r, pt)
         if om_r >= 1.25 * om_l:
             assert tt <= 0.0
         if om_l >= 1.25 * om_r:
             assert tt >= 0.0
+    # the C1 direction blend leaks at most c/10 towards a forbidden wheel, only for |dT| < c
+    c = pa[L.P_TEPS]
+    for dT in np.linspace(-c, c, 201):
+        assert v.diff_transfer(dT, 60.0, 70.0, pa) <= c / 10   # right faster: dT_eff <= 0
+        assert v.diff_transfer(dT, 70.0, 60.0, pa) >= -c / 10
+    assert v.diff_transfer(c, 60.0, 70.0, pa) == 0.0
+    # slope at dT = 0 is (g_r + g_l) / 2: no stationary point of the optimiser at u = 0
+    h = 1e-6
+    assert (v.diff_transfer(h, 60.0, 70.0, pa) - v.diff_transfer(-h, 60.0, 70.0, pa)) / (2 * h) \
+        == pytest.approx(0.5, rel=1e-6)
     # inside the ratio limit (by more than the gate width) the TVD passes the command
     assert v.diff_transfer(800.0, 60.0, 70.0, pt) == pytest.approx(800.0, abs=3.0)
     assert v.diff_transfer(800.0, 70.0, 60.0, pa) == pytest.approx(800.0, abs=3.0)
@@ -207,7 +218,7 @@ def test_tvd_ratio_limit_and_alsd_direction():
                    controls=np.full((N, 2), [0.0, 1.0]))
     faster_right = a.omega[:, 3] > a.omega[:, 2]
     assert faster_right[200:].all()
-    assert np.all(a.dT_eff[faster_right] <= 0.0)
+    assert np.all(a.dT_eff[faster_right] <= a.p[L.P_TEPS] / 10)   # blend leak bound
 
 
 def test_config_none_ignores_controls():

@@ -53,11 +53,16 @@ def diff_transfer(dT, om_l, om_r, p):
 
     Torque may go to a wheel only while that wheel is slower than k times the other
     (k = 1.25 TVD, k = 1 ALSD: only to the slower wheel).  The condition is a C1
-    smoothstep gate of width ``omega_gate_eps`` *inside* the allowed region, so it
-    is exactly zero whenever the receiving wheel is at or beyond the limit; the
-    direction split uses C1 (Huber) positive parts of +dT and -dT, so the sign of
-    the realised transfer is never the opposite of the command; away from zero it is
-    the command reduced by dT_split_eps/2."""
+    smoothstep gate ``g`` of width ``omega_gate_eps`` *inside* the allowed region, so
+    it is exactly zero whenever the receiving wheel is at or beyond the limit.
+
+    The direction is blended, ``dT_eff = dT (w g_r + (1 - w) g_l)`` with
+    ``w = smoothstep((dT + c) / 2c)``, ``c = dT_split_eps``: C1, never of the
+    opposite sign to the command, and with slope ``(g_r + g_l) / 2 > 0`` at
+    ``dT = 0``.  (A C1 positive part of ``dT`` would keep the direction rule
+    exact but has zero slope at ``dT = 0``: ``u = 0`` would then be a stationary
+    point of every optimisation.)  The price: for ``|dT| < c`` up to ``c / 10``
+    N m may reach a wheel the rule forbids; for ``|dT| >= c`` the rule is exact."""
     if p[L.P_DIFF] == 0.0:
         return 0.0
     k = p[L.P_KDIFF]
@@ -65,17 +70,8 @@ def diff_transfer(dT, om_l, om_r, p):
     c = p[L.P_TEPS]
     g_r = smoothstep((k * om_l - om_r) / e)
     g_l = smoothstep((k * om_r - om_l) / e)
-    return _huber_pos(dT, c) * g_r - _huber_pos(-dT, c) * g_l
-
-
-@njit(cache=True, fastmath=False)
-def _huber_pos(x, c):
-    """C1 positive part: 0 for x <= 0, x^2/(2c) on [0, c], x - c/2 beyond."""
-    if x <= 0.0:
-        return 0.0
-    if x <= c:
-        return 0.5 * x * x / c
-    return x - 0.5 * c
+    w = smoothstep(0.5 * (dT + c) / c)
+    return dT * (w * g_r + (1.0 - w) * g_l)
 
 
 @njit(cache=True, fastmath=False)
