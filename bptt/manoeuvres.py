@@ -47,16 +47,22 @@ class DoubleLaneChange:
     - ``Y_max = 4`` m: the figures' lateral offset is about 4 m.
     - ``X0 = 66`` m ``= U0 * 3`` s: the manoeuvre is centred in the 6 s window, so
       the car drives straight at both ends (X reaches about 130–140 m).
-    - ``sigma = 26`` m, ``epsilon = 4``: judged so that the reference asks for a
-      peak lateral acceleration ``U0^2 Y''`` of about 1.1 g, a little more than
-      the tyres give at mu = 1; the ideal driver then saturates near 1 g as in
-      Fig. 1. A larger epsilon (flatter top) demands several g at this width.
-    - ``K_x = 0.05``, ``K_y = 1``: the car coasts and steering barely affects
-      its speed, so the longitudinal error is weighted lightly (judged).
+    - ``sigma = 20`` m, ``epsilon = 4``: judged so that the reference asks for a
+      peak lateral acceleration ``U0^2 Y''`` of about 1.9 g, more than the tyres
+      give at mu = 1, so that the ideal driver has to work near the limit as in
+      Fig. 1 (wider bumps, e.g. sigma = 26 m, were tracked at under 0.5 g; a
+      larger epsilon gives a flatter top and steeper flanks).
+    - ``K_x = 0``, ``K_y = 1``: the car coasts (22 -> ~20 m/s) and no control
+      can hold its speed, so ``X - X_R`` grows whatever the steering does; with
+      ``K_x > 0`` the optimum steers *less*, to lose less speed to cornering
+      drag (measured: K_x = 0.05 halves the peak a_y). ``X_R = U0 t`` still
+      times the lateral reference, eq. (41).
     - ``K_phi = 1e3`` 1/rad^2 s for roll (43) (judged: roll of ~0.05 rad gives
       a cost of order 1, like a tracking error of ~1 m).
-    - ``Y_offset = 1`` m: corridor half-width of (44) (judged: a lane of ~2 m
-      more than the car).
+    - ``Y_offset = 1.25`` m: corridor half-width of (44) (judged: a lane of
+      2.5 m, a little wider than the car; with 1 m the roll-minimising driver
+      still cut the roll by half but violated the corridor at four places, with
+      1.5 m it drove an almost straight diagonal touching it once).
     - effort weights ``R = 1e-4`` per unit^2 s: tiny, only to make the optimum
       unique where the tracking error does not depend on a control.
     - bounds: ``|delta_r| <= 5`` deg, ``|dT| <= 1.5`` kN m, ``|delta_f| <= 10`` deg
@@ -65,14 +71,14 @@ class DoubleLaneChange:
     U0: float = 22.0
     Y_max: float = 4.0
     X0: float = 66.0
-    sigma: float = 26.0
+    sigma: float = 20.0
     epsilon: float = 4.0
-    K_x: float = 0.05
+    K_x: float = 0.0
     K_y: float = 1.0
     K_phi: float = 1e3
     R_u0: float = 1e-4
     R_u1: float = 1e-4
-    Y_offset: float = 1.0
+    Y_offset: float = 1.25
     u0_max: float = 5.0
     u1_max: float = 1.5
     bound_weight: float = 1e3

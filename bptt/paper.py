@@ -197,8 +197,9 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_fast=1.2, progre
 
     # Figs. 6-7: roll minimisation with corridor (44) and exit conditions (45)
     log("Fig. 6: roll minimisation, driver, mu = 1")
-    rec6, res6, wall, _ = run_case(s, "driver", 1.0, "roll", u0=res1.u, progress=progress,
-                                   label="fig6")
+    # from straight driving: warm-started from Fig. 1 the run stalled in a local minimum
+    # (measured: roll unchanged after 400 iterations)
+    rec6, res6, wall, _ = run_case(s, "driver", 1.0, "roll", progress=progress, label="fig6")
     done("fig6", rec6, res6, wall, ref0, _corridor_metrics(rec6, man))
     log("Fig. 7: roll minimisation, TVD, mu = 1, steering from Fig. 1")
     rec7, res7, wall, _ = run_case(s, "TVD", 1.0, "roll", df1, progress=progress, label="fig7")
