@@ -3,6 +3,7 @@
     python -m bptt.bench core      # cost vs gradient, 18 states, 2 controls, N = 2000
     python -m bptt.bench compile   # time to first result in a fresh process, cold and warm cache
     python -m bptt.bench vehicle   # the vehicle model (bptt.vehicle.bench)
+    python -m bptt.bench paper     # one full optimisation of the Fig. 2 case (ARS + TVD)
     python -m bptt.bench all
 
 Times are medians over interleaved repeats (cost, gradient, cost, ...), so a
@@ -47,8 +48,12 @@ def core(N: int = 2000, repeats: int = 15, problem=None, label="oscillator chain
     for k in (1, 3):
         d = bptt.discretize(problem, N, order=k, jacobian="forward")
         u = 0.1 * rng.standard_normal((N, m))
-        d.cost(u)
-        d.gradient(u)
+        try:
+            d.cost(u)
+            d.gradient(u)
+        except bptt.NonFiniteError as exc:
+            print(f"{k:>5} not run: {exc}")
+            continue
         tc, tg = _interleaved([lambda: d.cost(u), lambda: d.gradient(u)], repeats)
         t0 = time.perf_counter()
         d.gradient(u, method="paper")
@@ -99,13 +104,56 @@ def compile_times():
     print("target: <= 3 s warm")
 
 
+def vehicle_problem_for_bench():
+    """The Fig. 2 problem (ARS + TVD tracking at mu = 0.6, 18 states, 2 controls, N = 2000).
+
+    Steering and reference come from ``results/`` when the paper run has been
+    made, else from a smooth stand-in lane change.
+    """
+    from bptt import paper
+    s = paper.Setting()
+    try:
+        _, R = paper.load("results")
+        df = R["fig1"]["delta_f"][:paper.N]
+        ref = {"t": R["fig1_reached"]["t"], "X": R["fig1_reached"]["X"],
+               "Y": R["fig1_reached"]["Y"]}
+        source = "results/ (Fig. 1's steering and trajectory)"
+    except (OSError, KeyError):
+        t = s.t
+        df = np.radians(2.0) * np.sin(2 * np.pi * t[:paper.N] / paper.TF)
+        XR, YR = s.manoeuvre.reference(t)
+        ref = {"t": t, "X": XR, "Y": YR}
+        source = "a stand-in steering signal (no results/ yet)"
+    return paper.build(s, "ARS+TVD", 0.6, "tracking", df, ref), s, source
+
+
+def paper_case(iterations: int = 400):
+    """Wall time of one full Fig. 2 optimisation (M Dai–Yuan iterations), one core."""
+    import bptt
+    disc, s, source = vehicle_problem_for_bench()
+    print(f"Fig. 2 case (ARS + TVD, mu = 0.6), N = {disc.N}, M = {iterations}, "
+          f"forward-difference Jacobians; steering from {source}")
+    u0 = np.zeros((disc.N, 2))
+    disc.value_and_gradient(u0)
+    t0 = time.perf_counter()
+    res = bptt.minimize(disc, u0, max_iter=iterations)
+    wall = time.perf_counter() - t0
+    print(f"wall time {wall:.1f} s ({wall / iterations * 1e3:.1f} ms per iteration), "
+          f"J {res.history['cost'][0]:.5g} -> {res.cost:.5g}; target <= 30 s "
+          "(the paper: about 13 min in C on a 2 GHz Core Duo)")
+    return wall
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     what = argv[0] if argv else "core"
-    if what not in ("core", "compile", "vehicle", "all"):
-        raise SystemExit(f"usage: python -m bptt.bench [core|compile|vehicle|all], got {what!r}")
+    if what not in ("core", "compile", "vehicle", "paper", "all"):
+        raise SystemExit("usage: python -m bptt.bench [core|compile|vehicle|paper|all], "
+                         f"got {what!r}")
     if what in ("core", "all"):
         core()
+        print()
+        core(problem=vehicle_problem_for_bench()[0].problem, label="vehicle (Fig. 2 problem)")
     if what in ("compile", "all"):
         print()
         compile_times()
@@ -113,6 +161,9 @@ def main(argv=None):
         print()
         from bptt.vehicle import bench as vbench
         vbench.main()
+    if what in ("paper", "all"):
+        print()
+        paper_case()
 
 
 if __name__ == "__main__":
