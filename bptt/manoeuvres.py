@@ -223,13 +223,14 @@ def exit_conditions(x, p):
 
 
 def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: DoubleLaneChange,
-                    task: str = "tracking", t_ref=None, X_ref=None, Y_ref=None) -> Problem:
+                    task: str = "tracking", t_ref=None, X_ref=None, Y_ref=None,
+                    exit: bool = True) -> Problem:
     """Assemble a :class:`Problem` for the vehicle.
 
     ``task="tracking"``: cost (40) with the control bounds; the reference is
     ``(X_ref, Y_ref)`` on ``t_ref`` (default: eqs. (41)–(42) on a 1 ms grid).
-    ``task="roll"``: cost (43) with corridor (44), exit conditions (45) and the
-    control bounds.
+    ``task="roll"``: cost (43) with corridor (44), exit conditions (45) (unless
+    ``exit=False``) and the control bounds.
     """
     if task not in ("tracking", "roll"):
         raise ValueError(f'task must be "tracking" or "roll", got {task!r}')
@@ -248,5 +249,5 @@ def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: Dou
                        params=p)
     w = np.array([manoeuvre.corridor_weight] * 2 + [manoeuvre.bound_weight] * 4)
     return Problem(dynamics, x0, tf, 2, running_cost=roll_cost, inequality=corridor_and_bounds,
-                   inequality_weight=w, final=exit_conditions, final_weight=manoeuvre.exit_weight,
-                   params=p)
+                   inequality_weight=w, final=exit_conditions if exit else None,
+                   final_weight=manoeuvre.exit_weight if exit else 0.0, params=p)

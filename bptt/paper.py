@@ -105,22 +105,23 @@ def _finite_check(rec, name):
             raise FloatingPointError(f"{name}: non-finite {k} in the optimised trajectory")
 
 
-def build(setting: Setting, actuators, mu, task, delta_f, ref):
+def build(setting: Setting, actuators, mu, task, delta_f, ref, exit=True):
     """The discretised problem of one case; ``ref`` = dict(t, X, Y) for tracking."""
     p = vehicle.make_params(delta_f, TF, TAU, mu, actuators, setting.vp)
     x0 = vehicle.initial_state(setting.manoeuvre.U0, setting.vp)
     man = setting.manoeuvre_for(actuators)
     if ref is None:
-        prob = vehicle_problem(vehicle.rhs10, x0, TF, p, man, task)
+        prob = vehicle_problem(vehicle.rhs10, x0, TF, p, man, task, exit=exit)
     else:
-        prob = vehicle_problem(vehicle.rhs10, x0, TF, p, man, task, ref["t"], ref["X"], ref["Y"])
+        prob = vehicle_problem(vehicle.rhs10, x0, TF, p, man, task, ref["t"], ref["X"], ref["Y"],
+                               exit=exit)
     return discretize(prob, N, order=setting.order, jacobian=setting.jacobian)
 
 
 def run_case(setting: Setting, actuators, mu, task, delta_f=None, ref=None, u0=None,
-             progress=True, label="", **opt):
+             progress=True, label="", exit=True, **opt):
     """Optimise one case; returns ``(record, result, wall time, disc)``."""
-    disc = build(setting, actuators, mu, task, delta_f, ref)
+    disc = build(setting, actuators, mu, task, delta_f, ref, exit)
     u0 = np.zeros((N, 2)) if u0 is None else u0
     t0 = time.perf_counter()
     kw = dict(method="dai-yuan", max_iter=setting.iterations, beta_max=setting.beta_max,
@@ -202,7 +203,10 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_fast=1.2, progre
     rec6, res6, wall, _ = run_case(s, "driver", 1.0, "roll", progress=progress, label="fig6")
     done("fig6", rec6, res6, wall, ref0, _corridor_metrics(rec6, man))
     log("Fig. 7: roll minimisation, TVD, mu = 1, steering from Fig. 1")
-    rec7, res7, wall, _ = run_case(s, "TVD", 1.0, "roll", df1, progress=progress, label="fig7")
+    # corridor, no exit conditions: with the steering fixed, the TVD has too little
+    # authority to enforce (45), whose penalty then dominated (measured: roll unchanged)
+    rec7, res7, wall, _ = run_case(s, "TVD", 1.0, "roll", df1, progress=progress, label="fig7",
+                                   exit=False)
     done("fig7", rec7, res7, wall, ref0, _corridor_metrics(rec7, man))
     p10 = passive(s, 1.0, df1)
     results["cases"]["passive_mu1"] = {**metrics(p10, ref0), **_corridor_metrics(p10, man)}
@@ -253,20 +257,28 @@ def _corridor_metrics(rec, man):
             "final_Y_m": float(rec["Y"][-1]), "final_vy_ms": float(vy)}
 
 
-def _best_constant_eta(disc, u0, max_iter=40):
-    """Largest constant rate, out of a 2x ladder, that decreases J over a short run."""
-    J0, g = disc.value_and_gradient(u0)
-    eta = 1e-3 * max(1.0, np.abs(u0).max()) / max(np.abs(g).max(), 1e-300)
-    best = None
-    for _ in range(30):
-        r = minimize(disc, u0, method="gd", step="constant", eta0=eta, max_iter=max_iter)
+def _best_constant_eta(disc, u0, trial_iter=15, max_trials=8):
+    """A good constant rate for plain gradient descent (21): starting from the parabolic
+    estimate of ``minimize``'s automatic eta0, the largest rate on a 2x ladder for which
+    a short run decreases J monotonically."""
+    eta = minimize(disc, u0, method="gd", max_iter=0).eta0
+
+    def monotone(e):
+        r = minimize(disc, u0, method="gd", step="constant", eta0=e, max_iter=trial_iter)
         J = r.history["cost"]
-        if r.success and np.all(np.diff(J) <= 1e-12 * abs(J0)):
-            best = eta
+        return r.success and bool(np.all(np.diff(J) <= 0.0))
+
+    if monotone(eta):
+        for _ in range(max_trials):
+            if not monotone(2.0 * eta):
+                break
             eta *= 2.0
-        else:
+        return eta
+    for _ in range(max_trials):
+        eta *= 0.5
+        if monotone(eta):
             break
-    return best if best is not None else eta / 2.0
+    return eta
 
 
 def _convergence_summary(conv, iterations):
