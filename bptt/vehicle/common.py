@@ -7,7 +7,7 @@ from numba import njit
 from . import layout as L
 from .tyre import tyre_side
 
-__all__ = ["delta_f_at", "corner", "wheel_accel", "diff_transfer", "smooth_pos",
+__all__ = ["delta_f_at", "corner", "wheel_accel", "diff_transfer", "smooth_pos", "put4",
            "smoothstep"]
 
 
@@ -98,3 +98,12 @@ def wheel_accel(torque, fxw, Fz, omega, iw, p):
     """Spin equation Iw domega/dt = T - R Fx - f_r R Fz tanh(omega/omega_eps)."""
     R = p[L.P_RW]
     return (torque - R * fxw - p[L.P_FRR] * R * Fz * np.tanh(omega / p[L.P_WRR])) / iw
+
+
+@njit(cache=True, fastmath=False)
+def put4(out, i, fl, fr, rl, rr):
+    """Store one per-corner output block ``out[i:i+4] = (fl, fr, rl, rr)``."""
+    out[i] = fl
+    out[i + 1] = fr
+    out[i + 2] = rl
+    out[i + 3] = rr

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from . import layout as L
-from .common import corner, delta_f_at, diff_transfer, smooth_pos, wheel_accel
+from .common import corner, delta_f_at, diff_transfer, put4, smooth_pos, wheel_accel
 
 __all__ = ["rhs10", "outputs10"]
 
@@ -228,26 +228,12 @@ def _eval10(x, u, t, p, xd, out, want):
         out[L.O_UG] = ug
         out[L.O_VG] = vg
         out[L.O_PSID] = psid
-        out[L.O_FZ] = Fz_fl
-        out[L.O_FZ + 1] = Fz_fr
-        out[L.O_FZ + 2] = Fz_rl
-        out[L.O_FZ + 3] = Fz_rr
-        out[L.O_FX] = Fx_fl
-        out[L.O_FX + 1] = Fx_fr
-        out[L.O_FX + 2] = Fx_rl
-        out[L.O_FX + 3] = Fx_rr
-        out[L.O_FY] = Fy_fl
-        out[L.O_FY + 1] = Fy_fr
-        out[L.O_FY + 2] = Fy_rl
-        out[L.O_FY + 3] = Fy_rr
-        out[L.O_KAPPA] = k_fl
-        out[L.O_KAPPA + 1] = k_fr
-        out[L.O_KAPPA + 2] = k_rl
-        out[L.O_KAPPA + 3] = k_rr
-        out[L.O_ALPHA] = np.arctan(ta_fl)
-        out[L.O_ALPHA + 1] = np.arctan(ta_fr)
-        out[L.O_ALPHA + 2] = np.arctan(ta_rl)
-        out[L.O_ALPHA + 3] = np.arctan(ta_rr)
+        put4(out, L.O_FZ, Fz_fl, Fz_fr, Fz_rl, Fz_rr)
+        put4(out, L.O_FX, Fx_fl, Fx_fr, Fx_rl, Fx_rr)
+        put4(out, L.O_FY, Fy_fl, Fy_fr, Fy_rl, Fy_rr)
+        put4(out, L.O_KAPPA, k_fl, k_fr, k_rl, k_rr)
+        put4(out, L.O_ALPHA, np.arctan(ta_fl), np.arctan(ta_fr), np.arctan(ta_rl),
+             np.arctan(ta_rr))
         out[L.O_MZ] = Mz
 
 
