@@ -180,14 +180,19 @@ def roll_cost(x, u, t, p):
 
 
 @njit(cache=True)
+def _bounds_into(g, j, u, p, o):
+    # |u_k| <= u_k,max as g[j..j+3] <= 0
+    g[j] = u[0] - p[o + 10]
+    g[j + 1] = -u[0] - p[o + 10]
+    g[j + 2] = u[1] - p[o + 11]
+    g[j + 3] = -u[1] - p[o + 11]
+
+
+@njit(cache=True)
 def control_bounds(x, u, t, p):
     """``|u_j| <= u_j,max`` as four inequalities ``g <= 0`` (eq. (4))."""
-    o = _offset(p)
     g = np.empty(4)
-    g[0] = u[0] - p[o + 10]
-    g[1] = -u[0] - p[o + 10]
-    g[2] = u[1] - p[o + 11]
-    g[3] = -u[1] - p[o + 11]
+    _bounds_into(g, 0, u, p, _offset(p))
     return g
 
 
@@ -199,10 +204,7 @@ def corridor_and_bounds(x, u, t, p):
     yr = _reference_Y(x[L.IX], p, o)
     g[0] = x[L.IY] - (yr + p[o + 9])
     g[1] = (yr - p[o + 9]) - x[L.IY]
-    g[2] = u[0] - p[o + 10]
-    g[3] = -u[0] - p[o + 10]
-    g[4] = u[1] - p[o + 11]
-    g[5] = -u[1] - p[o + 11]
+    _bounds_into(g, 2, u, p, o)
     return g
 
 
