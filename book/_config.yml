@@ -2,7 +2,7 @@
 # Build with `bash book/build.sh`, which first vendors the JavaScript below.
 title: "Conjugate-gradient BPTT optimal control, rebuilt"
 author: "The bptt project"
-copyright: "2025"
+copyright: "2026"
 logo: ""
 
 # The chapters live in ../notebooks and reach the book through the relative
