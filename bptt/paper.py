@@ -145,11 +145,18 @@ def _strip(rec):
     return {k: v for k, v in rec.items() if k != "actuators"}
 
 
-def run(out="results", iterations=400, gd_iterations=4000, beta_fast=1.2, progress=True,
+def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progress=True,
         figures=True, log=print):
-    """Run every case; write results.json, trajectories.npz and the figures to ``out``."""
+    """Run every case; write results.json, trajectories.npz and the figures to ``out``.
+
+    All cases use Dai–Yuan with ``beta_max`` (default 1, the paper's safe value); the
+    convergence study repeats Fig. 1 with the other cap (1.2, the paper's faster one)
+    and with plain gradient descent at a constant rate. (Measured with 1.2 for every
+    case: Fig. 1 tracks better, rms 0.19 m at a peak a_y of 0.80 g, but that path is
+    beyond the wet road's grip and every controlled car of Figs. 2-5 spun.)
+    """
     os.makedirs(out, exist_ok=True)
-    s = Setting(iterations=iterations)
+    s = Setting(iterations=iterations, beta_max=beta_max)
     man = s.manoeuvre
     results = {"setting": {"tf": TF, "tau": TAU, "N": N, "order": s.order,
                            "jacobian": s.jacobian, "method": "dai-yuan + supersab",
@@ -224,11 +231,12 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_fast=1.2, progre
     conv["gd_constant"] = {"eta": eta_gd, "cost": gd.history["cost"],
                            "wall": time.perf_counter() - t0}
     t0 = time.perf_counter()
-    fast = minimize(disc1, u0, method="dai-yuan", max_iter=iterations, beta_max=beta_fast,
-                    progress=progress)
-    conv["dy_beta_fast"] = {"beta_max": beta_fast, "cost": fast.history["cost"],
-                            "wall": time.perf_counter() - t0}
-    conv["dy_beta_1"] = {"beta_max": 1.0, "cost": res1.history["cost"]}
+    other = 1.0 if s.beta_max != 1.0 else 1.2
+    alt = minimize(disc1, u0, method="dai-yuan", max_iter=iterations, beta_max=other,
+                   progress=progress)
+    conv["dy_beta_other"] = {"beta_max": other, "cost": alt.history["cost"],
+                             "wall": time.perf_counter() - t0}
+    conv["dy_fig1"] = {"beta_max": s.beta_max, "cost": res1.history["cost"]}
     results["convergence"] = _convergence_summary(conv, iterations)
     recs["convergence"] = {k: np.asarray(v["cost"]) for k, v in conv.items()}
     log("Claim 7: accuracy of the discrete optimum against the Adams order")
@@ -282,7 +290,7 @@ def _best_constant_eta(disc, u0, trial_iter=15, max_trials=8):
 
 
 def _convergence_summary(conv, iterations):
-    dy = np.minimum.accumulate(conv["dy_beta_1"]["cost"])
+    dy = np.minimum.accumulate(conv["dy_fig1"]["cost"])
     target = dy[min(iterations, dy.size - 1)]
     out = {}
     for name, c in conv.items():
@@ -291,7 +299,7 @@ def _convergence_summary(conv, iterations):
         out[name] = {k: v for k, v in c.items() if k != "cost"}
         out[name].update(final_cost=float(J[-1]), n_iter=int(J.size - 1),
                          iterations_to_dy400=int(hit[0]) if hit.size else None)
-    out["target_cost_dy_beta1_at_M"] = float(target)
+    out["target_cost_dy_at_M"] = float(target)
     return out
 
 
@@ -400,21 +408,22 @@ def claims(results) -> list:
         f"peak roll {p1['peak_roll_deg']:.2f} / {f7['peak_roll_deg']:.2f} / "
         f"{f6['peak_roll_deg']:.2f} deg", _verdict(order, f7["peak_roll_deg"] < p1["peak_roll_deg"]))
     cv = results["convergence"]
-    gd_hit = cv["gd_constant"]["iterations_to_dy400"]
     M = results["setting"]["iterations"]
-    gd_n = cv["gd_constant"]["n_iter"]
+    gd, fig1, oth = cv["gd_constant"], cv["dy_fig1"], cv["dy_beta_other"]
+    gd_hit = gd["iterations_to_dy400"]
     ratio = (gd_hit / M) if gd_hit else None
-    fast_hit = cv["dy_beta_fast"]["iterations_to_dy400"]
-    txt = (f"GD (constant eta = {cv['gd_constant']['eta']:.3g}) reached DY's cost after M = {M} "
-           + (f"in {gd_hit} iterations (x{ratio:.1f})" if gd_hit else f"never in {gd_n} iterations "
-              f"(final J {cv['gd_constant']['final_cost']:.4g} vs {cv['target_cost_dy_beta1_at_M']:.4g})")
-           + f"; DY with beta_max = {cv['dy_beta_fast']['beta_max']} reached it in "
-           + (f"{fast_hit} iterations" if fast_hit is not None else "more than M iterations"))
-    many = gd_hit is None and gd_n >= 10 * M or (ratio is not None and ratio >= 8)
+    txt = (f"target: DY's cost after M = {M} (beta_max = {fig1['beta_max']}), "
+           f"J = {cv['target_cost_dy_at_M']:.4g}; GD (constant eta = {gd['eta']:.3g}) "
+           + (f"reached it in {gd_hit} iterations (x{ratio:.1f})" if gd_hit else
+              f"did not reach it in {gd['n_iter']} iterations (final J {gd['final_cost']:.4g})")
+           + f"; DY with beta_max = {oth['beta_max']}: final J {oth['final_cost']:.4g} after M")
+    many = (gd_hit is None and gd["n_iter"] >= 10 * M) or (ratio is not None and ratio >= 8)
+    b_lo, b_hi = sorted([(fig1["beta_max"], cv["target_cost_dy_at_M"]),
+                         (oth["beta_max"], oth["final_cost"])])
+    faster_big_beta = b_hi[1] < b_lo[1]
     add("6. Dai-Yuan CG needs about 10x fewer iterations than the plain gradient; beta_max "
         "around 1.2 speeds convergence", txt,
-        _verdict(many and fast_hit is not None and fast_hit < M,
-                 many or (ratio is not None and ratio >= 3)))
+        _verdict(many and faster_big_beta, many or (ratio is not None and ratio >= 3)))
     ao = results["adams_order"]
     lq = [ao["lq"]["error"][k] for k in sorted(ao["lq"]["error"])]
     pr = [ao["parallel_reactions"]["error"][k] for k in sorted(ao["parallel_reactions"]["error"])]
@@ -485,10 +494,11 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=400, help="Dai-Yuan iterations M")
     ap.add_argument("--gd-iterations", type=int, default=4000,
                     help="plain-gradient iterations for the convergence claim")
-    ap.add_argument("--beta-fast", type=float, default=1.2, help="the larger beta_max tried")
+    ap.add_argument("--beta-max", type=float, default=1.0,
+                    help="cap of eq. (39) for every case (default 1)")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
-    run(a.out, a.iterations, a.gd_iterations, a.beta_fast, progress=not a.no_progress)
+    run(a.out, a.iterations, a.gd_iterations, a.beta_max, progress=not a.no_progress)
 
 
 if __name__ == "__main__":
