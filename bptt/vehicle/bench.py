@@ -18,7 +18,7 @@ from .params import VehicleParams
 from .sim import initial_state, initial_state7, make_params, make_problem
 
 
-@njit(cache=True)
+@njit  # no cache: a model passed as an argument breaks numba's disk cache
 def _loop_rhs(fn, x, u, p, n):
     s = 0.0
     for i in range(n):
@@ -26,7 +26,7 @@ def _loop_rhs(fn, x, u, p, n):
     return s
 
 
-@njit(cache=True)
+@njit  # no cache: a model passed as an argument breaks numba's disk cache
 def fd_jacobian(fn, x, u, t, p, J):
     """Forward-difference Jacobian into J (n_x, n_x + n_u), base point included."""
     f0 = fn(x, u, t, p)
@@ -51,7 +51,7 @@ def fd_jacobian(fn, x, u, t, p, J):
         uu[j] = u[j]
 
 
-@njit(cache=True)
+@njit  # no cache: a model passed as an argument breaks numba's disk cache
 def _loop_jac(fn, x, u, p, J, n):
     for i in range(n):
         fd_jacobian(fn, x, u, 1e-6 * i, p, J)

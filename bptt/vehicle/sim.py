@@ -97,32 +97,33 @@ def make_problem(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0,
     return bptt.Problem(dynamics=f, x0=x0, tf=tf, n_u=2, params=p, **problem_kwargs), N
 
 
+# One kernel per model: a kernel taking the model as a dispatcher argument breaks
+# numba's on-disk cache across processes ("underlying object has vanished").
 @njit(cache=True)
-def _traj_out(fn, X, Uc, t, p):
+def _traj_out10(X, Uc, t, p):
     n = X.shape[0]
     out = np.empty((n, L.N_OUTPUTS))
     for i in range(n):
         j = i if i < Uc.shape[0] else Uc.shape[0] - 1
-        out[i] = fn(X[i], Uc[j], t[i], p)
+        out[i] = outputs10(X[i], Uc[j], t[i], p)
+    return out
+
+
+@njit(cache=True)
+def _traj_out7(X, Uc, t, p):
+    n = X.shape[0]
+    out = np.empty((n, L.N_OUTPUTS))
+    for i in range(n):
+        j = i if i < Uc.shape[0] else Uc.shape[0] - 1
+        out[i] = outputs7(X[i], Uc[j], t[i], p)
     return out
 
 
 def trajectory_outputs(x, u, t, p, model: str = "10dof") -> np.ndarray:
     """Derived outputs (N+1, N_OUTPUTS) along a trajectory (controls held at the end)."""
-    fn = outputs10 if model == "10dof" else outputs7
-    return _traj_out(fn, np.ascontiguousarray(x, float), np.ascontiguousarray(u, float),
-                     np.ascontiguousarray(t, float), p)
-
-
-@njit(cache=True)
-def _euler(fn, x0, u, tau, p):
-    # private fallback only used when the core package is missing
-    N = u.shape[0]
-    X = np.empty((N + 1, x0.size))
-    X[0] = x0
-    for i in range(N):
-        X[i + 1] = X[i] + tau * fn(X[i], u[i], i * tau, p)
-    return X
+    fn = _traj_out10 if model == "10dof" else _traj_out7
+    return fn(np.ascontiguousarray(x, float), np.ascontiguousarray(u, float),
+              np.ascontiguousarray(t, float), np.ascontiguousarray(p, float))
 
 
 def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: float = 22.0,
@@ -150,22 +151,12 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
     u = np.zeros((N, 2)) if controls is None else np.ascontiguousarray(controls, float)
     if u.shape != (N, 2):
         raise ValueError(f"controls must have shape ({N}, 2), got {u.shape}")
-    try:
-        import bptt
-        have_core = hasattr(bptt, "discretize")
-    except ImportError:      # pragma: no cover
-        have_core = False
-    if have_core:
-        prob, _ = make_problem(delta_f, tf, dt, mu, U0, actuators, vp, model)
-        disc = bptt.discretize(prob, N, order=order)
-        x = np.asarray(disc.simulate(u))[:, :(L.N_STATES if model == "10dof" else L.N_STATES_7)]
-        p = prob.params
-        t = np.asarray(disc.t)
-    else:                    # pragma: no cover - development fallback
-        p = make_params(delta_f, tf, dt, mu, actuators, vp)
-        x0 = initial_state(U0, vp) if model == "10dof" else initial_state7(U0, vp)
-        x = _euler(rhs10 if model == "10dof" else rhs7, x0, u, dt, p)
-        t = np.arange(N + 1) * dt
+    import bptt
+    prob, _ = make_problem(delta_f, tf, dt, mu, U0, actuators, vp, model)
+    disc = bptt.discretize(prob, N, order=order)
+    x = np.asarray(disc.simulate(u))
+    p = prob.params
+    t = np.asarray(disc.t)
     out = trajectory_outputs(x, u, t, p, model)
     rec = SimpleNamespace(t=t, x=x, u=u, p=p, out=out, model=model, mu=mu,
                           actuators=actuators)
