@@ -97,33 +97,28 @@ def make_problem(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0,
     return bptt.Problem(dynamics=f, x0=x0, tf=tf, n_u=2, params=p, **problem_kwargs), N
 
 
-# One kernel per model: a kernel taking the model as a dispatcher argument breaks
-# numba's on-disk cache across processes ("underlying object has vanished").
+# The model is chosen by a flag, not passed as a function: a cached kernel with a
+# dispatcher argument breaks numba's on-disk cache across processes.
 @njit(cache=True)
-def _traj_out10(X, Uc, t, p):
+def _traj_out(ten_dof, X, Uc, t, p):
     n = X.shape[0]
     out = np.empty((n, L.N_OUTPUTS))
     for i in range(n):
         j = i if i < Uc.shape[0] else Uc.shape[0] - 1
-        out[i] = outputs10(X[i], Uc[j], t[i], p)
-    return out
-
-
-@njit(cache=True)
-def _traj_out7(X, Uc, t, p):
-    n = X.shape[0]
-    out = np.empty((n, L.N_OUTPUTS))
-    for i in range(n):
-        j = i if i < Uc.shape[0] else Uc.shape[0] - 1
-        out[i] = outputs7(X[i], Uc[j], t[i], p)
+        if ten_dof:
+            out[i] = outputs10(X[i], Uc[j], t[i], p)
+        else:
+            out[i] = outputs7(X[i], Uc[j], t[i], p)
     return out
 
 
 def trajectory_outputs(x, u, t, p, model: str = "10dof") -> np.ndarray:
     """Derived outputs (N+1, N_OUTPUTS) along a trajectory (controls held at the end)."""
-    fn = _traj_out10 if model == "10dof" else _traj_out7
-    return fn(np.ascontiguousarray(x, float), np.ascontiguousarray(u, float),
-              np.ascontiguousarray(t, float), np.ascontiguousarray(p, float))
+    if model not in ("10dof", "7dof"):
+        raise ValueError(f"model must be '10dof' or '7dof', got {model!r}")
+    return _traj_out(model == "10dof", np.ascontiguousarray(x, float),
+                     np.ascontiguousarray(u, float), np.ascontiguousarray(t, float),
+                     np.ascontiguousarray(p, float))
 
 
 def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: float = 22.0,
