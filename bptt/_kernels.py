@@ -139,14 +139,14 @@ def _column(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, j, jac, co
 
 @njit
 def _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, lam, lamc, gx, gu,
-         col, tmp):
+         col, tmp, nojac):
     """Vector–Jacobian product ``[X U]^T [lam; lamc]`` at one point, column by column.
 
     Adds into ``gx`` (length n) and ``gu`` (length m). No Jacobian is stored.
     """
     n = x.size
     m = u.size
-    jac = jac_fn(x, u, t, p) if mode == ANALYTIC else np.empty((0, 0))
+    jac = jac_fn(x, u, t, p) if mode == ANALYTIC else nojac
     for j in range(n + m):
         fcj = _column(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, j, jac,
                       col, tmp)
@@ -268,6 +268,7 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
     kb = np.empty((4, n))   # stage-slope adjoints (physical part)
     kbc = np.empty(4)       # stage-slope adjoints (cost part)
     zb = np.empty(n)
+    nojac = np.empty((0, 0))  # placeholder Jacobian when not analytic: allocated once
     w6, w3 = tau / 6.0, tau / 3.0
     for l in range(N - 1, -1, -1):
         t = l * tau
@@ -284,7 +285,7 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
         uw[:] = U[l]
         if l >= k - 1:
             _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, Fs[l], Fc[l], mu, muc,
-                 gx, gu, col, tmp)
+                 gx, gu, col, tmp, nojac)
             for r in range(n):
                 Lam[l, r] = Lam[l + 1, r] + gx[r]
         else:
@@ -299,7 +300,7 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
                 zb[:] = 0.0
                 xw[:] = Z[s]
                 _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, ts, p, K[s], Kc[s],
-                     kb[s], kbc[s], zb, gu, col, tmp)
+                     kb[s], kbc[s], zb, gu, col, tmp, nojac)
                 for r in range(n):
                     gx[r] += zb[r]
                 cs = tau if s == 3 else 0.5 * tau   # z_{s+1} = x + cs * k_s
@@ -313,7 +314,7 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
             kbc[0] += muc
             xw[:] = Xs[l]
             _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, Fs[l], Fc[l], kb[0],
-                 kbc[0], gx, gu, col, tmp)
+                 kbc[0], gx, gu, col, tmp, nojac)
             for r in range(n):
                 Lam[l, r] = lamn[r] + gx[r]
         for j in range(m):

@@ -72,7 +72,6 @@ class Discretization:
         self._Fs = np.zeros((self.N + 1, n))
         self._Fc = np.zeros(self.N + 1)
         self._Lam = np.empty((self.N + 1, n))
-        self._last_u = None
 
     # -- helpers -----------------------------------------------------------
     def _check_u(self, u) -> np.ndarray:
@@ -100,11 +99,9 @@ class Discretization:
         status = K.forward(phi, F0, g, h, wg, wh, self.problem.params, self.problem.x0, u,
                            self.tau, self.coefficients, self._Xs, self._C, self._Fs, self._Fc)
         if status >= 0:
-            self._last_u = None
             raise NonFiniteError(
                 f"the state or its derivative became non-finite at step {status} "
                 f"(t = {status * self.tau:.6g}): dynamics or running cost returned NaN/inf")
-        self._last_u = u.copy()
         return u
 
     def _terminal(self):
@@ -170,7 +167,12 @@ class Discretization:
         raise ValueError(f'method must be "adjoint" or "paper", got {method!r}')
 
     def costate(self, u) -> np.ndarray:
-        """Adjoint ``lambda(i) = dJ/dx(i)``, shape ``(N+1, n_x)``: the discrete costate."""
+        """Adjoint ``lambda(i)``, shape ``(N+1, n_x)``: the discrete costate.
+
+        ``lambda(i) = dJ/dx(i)`` with the earlier slopes ``f(i-1), ..., f(i-k+1)``
+        (already in the Adams history) held fixed; for ``k = 1``, and at ``i = 0``,
+        it is the plain total derivative.
+        """
         self.value_and_gradient(u)
         return self._Lam.copy()
 
@@ -180,8 +182,7 @@ class Discretization:
         Returns ``X`` (N, n+1, n+1) and ``U`` (N, n+1, m) of the augmented
         slope ``f = [phi; F]``; the last column of ``X`` (cost state) is zero.
         """
-        self._forward(u)
-        u = self._last_u
+        u = self._forward(u)
         n, m = self.n_x, self.n_u
         X = np.zeros((self.N, n + 1, n + 1))
         Uj = np.zeros((self.N, n + 1, m))

@@ -29,6 +29,7 @@ from numba import njit
 
 from .problem import Problem
 from .vehicle import layout as L
+from .vehicle.model10 import ground_velocity10
 
 __all__ = ["DoubleLaneChange", "reference_Y", "tracking_cost", "roll_cost",
            "control_bounds", "corridor_and_bounds", "exit_conditions", "vehicle_problem",
@@ -119,6 +120,8 @@ def manoeuvre_block(m: DoubleLaneChange, t_ref, X_ref, Y_ref) -> np.ndarray:
         raise ValueError("t_ref must be an equally spaced grid starting at 0")
     X_ref = np.asarray(X_ref, float)
     Y_ref = np.asarray(Y_ref, float)
+    if not (np.all(np.isfinite(X_ref)) and np.all(np.isfinite(Y_ref))):
+        raise ValueError("X_ref and Y_ref must be finite")
     if X_ref.shape != t_ref.shape or Y_ref.shape != t_ref.shape:
         raise ValueError(f"X_ref and Y_ref must have the shape of t_ref {t_ref.shape}, got "
                          f"{X_ref.shape} and {Y_ref.shape}")
@@ -209,18 +212,20 @@ def corridor_and_bounds(x, u, t, p):
 
 
 @njit(cache=True)
-def lateral_velocity(x):
-    """``dY/dt`` of the ground point from the body velocities and yaw (planar kinematics)."""
-    psi = x[L.IPSI]
-    return x[L.IU] * np.sin(psi) + x[L.IV] * np.cos(psi)
+def lateral_velocity(x, p):
+    """``dY/dt`` of the ground point, with the model's own kinematics (roll and pitch included)."""
+    return ground_velocity10(x, p)[1]
 
 
 @njit(cache=True)
 def exit_conditions(x, p):
-    """Exit conditions (45): ``Y(t_f) = Y(0) = 0`` and ``dY/dt(t_f) = 0``."""
+    """Exit conditions (45): ``Y(t_f) = Y(0)`` and ``dY/dt(t_f) = 0``.
+
+    ``Y(0) = 0`` for every start made by ``bptt.vehicle.initial_state``.
+    """
     b = np.empty(2)
     b[0] = x[L.IY]
-    b[1] = lateral_velocity(x)
+    b[1] = lateral_velocity(x, p)
     return b
 
 

@@ -125,7 +125,8 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
         Learning-rate rule: scalar SuperSAB, eq. (38), or a constant ``eta0``.
     eta0 : float, optional
         Initial learning rate; default: the minimiser of a parabola fitted
-        along ``-g`` at ``u0`` (one extra cost evaluation).
+        along ``-g`` at ``u0`` (one extra cost evaluation, more if the trial
+        step gives a non-finite cost and has to be shortened).
     beta_max : float
         Cap of eq. (39), applied to every CG rule; 1 is safe, ~1.2 faster.
     d_plus, d_minus, d_minus2 : float
@@ -145,7 +146,10 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
     Returns
     -------
     OptimizeResult
-        With the best iterate ``u``, its states ``x``, ``cost``, and
+        ``success`` is False when the run diverged or found no decrease;
+        reaching ``max_iter`` is a success (the paper runs a fixed M
+        iterations), the ``message`` says which stop applied. With the best
+        iterate ``u``, its states ``x``, ``cost``, and
         ``history`` (per iteration: cost, grad_norm, eta, beta, time,
         accepted).
     """
@@ -200,7 +204,6 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
     d = -g
     message, success = f"reached max_iter = {max_iter}", True
     rule = BETA_RULES.get(method)
-    rejects = 0
     bar = _progress_bar(progress, max_iter, method)
     it = 0
     for it in range(1, max_iter + 1):
@@ -228,15 +231,13 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
         if not accepted:
             eta *= d_minus2
             d = -g
-            rejects += 1
             hist.add(J, float(np.linalg.norm(g)), eta, 0.0, time.perf_counter() - t0, False)
-            if eta < 1e-14 * eta0 or rejects > 60:
+            if eta < 1e-14 * eta0:
                 message, success = (f"stopped at iteration {it}: no decrease found "
                                     f"(eta = {eta:.3g})"), False
                 break
             bar.update(1)
             continue
-        rejects = 0
         if step == "supersab":
             if J_new > J:                       # only with on_increase="paper"
                 eta *= d_minus2
@@ -314,7 +315,10 @@ def _lbfgsb(disc, vg, w, J, g, max_iter, gtol, callback, progress, hist, t0, sha
         state["it"] += 1
         wl, Jv, gv = cache["last"]
         if not np.array_equal(wl, wk):
-            Jv, gv = vg(wk)
+            try:
+                Jv, gv = vg(wk)
+            except NonFiniteError:
+                Jv, gv = np.inf, np.full_like(wk, np.nan)
         gn = float(np.linalg.norm(gv))
         hist.add(Jv, gn, np.nan, np.nan, time.perf_counter() - t0, True)
         bar.update(1)

@@ -31,7 +31,7 @@ __all__ = ["Setting", "record", "metrics", "run_case", "run", "load", "CASES"]
 
 TF, TAU = 6.0, 0.003
 N = int(round(TF / TAU))
-RECORD_KEYS = ("t", "X", "Y", "U", "V", "psi", "r", "phi", "beta", "ay", "delta_f", "delta_r", "dT")
+RECORD_KEYS = ("t", "X", "Y", "U", "V", "psi", "vY", "r", "phi", "beta", "ay", "delta_f", "delta_r", "dT")
 
 #: name -> (figure, actuators, mu, task, steering source, description)
 CASES = {
@@ -69,19 +69,25 @@ def record(x, u, t, p, actuators) -> dict:
     """Named signals of a trajectory (SI units, angles in rad) for figures and metrics."""
     out = vehicle.trajectory_outputs(x, u, t, p)
     L = vehicle.layout
+    psi = x[:, L.IPSI]
+    ug, vg = out[:, L.O_UG], out[:, L.O_VG]
     return {"t": np.asarray(t), "X": x[:, L.IX], "Y": x[:, L.IY], "U": x[:, L.IU],
-            "V": x[:, L.IV], "psi": x[:, L.IPSI], "r": x[:, L.IR], "phi": x[:, L.IPHI], "beta": out[:, L.O_BETA],
-            "ay": out[:, L.O_AY], "delta_f": out[:, L.O_DF], "delta_r": x[:, L.IDR],
-            "dT": x[:, L.IDT], "u": np.asarray(u), "actuators": actuators}
+            "V": x[:, L.IV], "psi": psi, "r": x[:, L.IR], "phi": x[:, L.IPHI],
+            "beta": out[:, L.O_BETA], "ay": out[:, L.O_AY], "delta_f": out[:, L.O_DF],
+            "delta_r": x[:, L.IDR], "dT": x[:, L.IDT],
+            "vY": np.sin(psi) * ug + np.cos(psi) * vg,   # dY/dt, as the model integrates it
+            "u": np.asarray(u), "actuators": actuators}
 
 
-def metrics(rec: dict, ref: dict | None, t_split: float = 3.0) -> dict:
+def metrics(rec: dict, ref: dict | None, t_split: float | None = None) -> dict:
     """The figures of the results file for one trajectory.
 
-    Tracking errors are split at ``t_split`` (the middle of the manoeuvre,
-    ``X0 / U0``) into the first lane change and the return.
+    Tracking errors are split at ``t_split`` (default: half the horizon; the
+    runner passes the manoeuvre's centre ``X0 / U0``) into the first lane
+    change and the return.
     """
     t = rec["t"]
+    t_split = 0.5 * t[-1] if t_split is None else t_split
     m = {"peak_beta_deg": float(np.degrees(np.max(np.abs(rec["beta"])))),
          "peak_ay_g": float(np.max(np.abs(rec["ay"])) / 9.81),
          "peak_roll_deg": float(np.degrees(np.max(np.abs(rec["phi"])))),
@@ -170,8 +176,10 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     recs["reference"] = ref0
     t_start = time.perf_counter()
 
+    t_mid = man.X0 / man.U0
+
     def done(name, rec, res, wall, ref, extra=None):
-        m = metrics(rec, ref)
+        m = metrics(rec, ref, t_mid)
         m.update(iterations=int(res.n_iter), final_cost=float(res.cost),
                  initial_cost=float(res.history["cost"][0]), wall_time_s=round(wall, 2),
                  message=res.message, success=bool(res.success))
@@ -195,7 +203,7 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
 
     # Figs. 2-5: mu = 0.6, steering replayed, reference = Fig. 1's trajectory
     p06 = passive(s, 0.6, df1)
-    results["cases"]["passive_mu06"] = metrics(p06, ref1)
+    results["cases"]["passive_mu06"] = metrics(p06, ref1, t_mid)
     recs["passive_mu06"] = _strip(p06)
     for name in ("fig2", "fig3", "fig4", "fig5"):
         fig, act, mu, task, _, desc = CASES[name]
@@ -216,7 +224,7 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
                                    exit=False)
     done("fig7", rec7, res7, wall, ref0, _corridor_metrics(rec7, man))
     p10 = passive(s, 1.0, df1)
-    results["cases"]["passive_mu1"] = {**metrics(p10, ref0), **_corridor_metrics(p10, man)}
+    results["cases"]["passive_mu1"] = {**metrics(p10, ref0, t_mid), **_corridor_metrics(p10, man)}
     recs["passive_mu1"] = _strip(p10)
 
     # Convergence claim: plain gradient (constant eta) vs Dai-Yuan, and beta_max
@@ -224,11 +232,13 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     conv = {}
     disc1 = build(s, "driver", 1.0, "tracking", None, None)
     u0 = np.zeros((N, 2))
-    eta_gd = _best_constant_eta(disc1, u0)
+    eta_gd, eta_ok = _best_constant_eta(disc1, u0)
+    if not eta_ok:
+        log(f"warning: no constant rate tried gave a monotone start; using eta = {eta_gd:.3g}")
     t0 = time.perf_counter()
     gd = minimize(disc1, u0, method="gd", step="constant", eta0=eta_gd, max_iter=gd_iterations,
                   progress=progress)
-    conv["gd_constant"] = {"eta": eta_gd, "cost": gd.history["cost"],
+    conv["gd_constant"] = {"eta": eta_gd, "eta_monotone": eta_ok, "cost": gd.history["cost"],
                            "wall": time.perf_counter() - t0}
     t0 = time.perf_counter()
     other = 1.0 if s.beta_max != 1.0 else 1.2
@@ -260,15 +270,18 @@ def _corridor_metrics(rec, man):
     touch = viol > -0.02 * man.Y_offset
     # count separate contact episodes with the bounds
     episodes = int(np.sum(np.diff(touch.astype(int)) == 1) + int(touch[0]))
-    vy = rec["U"][-1] * np.sin(rec["psi"][-1]) + rec["V"][-1] * np.cos(rec["psi"][-1])
+    vy = float(rec["vY"][-1])
     return {"max_corridor_violation_m": float(viol.max()), "corridor_contacts": episodes,
             "final_Y_m": float(rec["Y"][-1]), "final_vy_ms": float(vy)}
 
 
 def _best_constant_eta(disc, u0, trial_iter=15, max_trials=8):
-    """A good constant rate for plain gradient descent (21): starting from the parabolic
-    estimate of ``minimize``'s automatic eta0, the largest rate on a 2x ladder for which
-    a short run decreases J monotonically."""
+    """A good constant rate for plain gradient descent (21).
+
+    Starting from the parabolic estimate of ``minimize``'s automatic eta0: the
+    largest rate on a 2x ladder for which a short run decreases J monotonically.
+    Returns ``(eta, found)``; ``found`` is False if no tried rate was monotone.
+    """
     eta = minimize(disc, u0, method="gd", max_iter=0).eta0
 
     def monotone(e):
@@ -281,12 +294,12 @@ def _best_constant_eta(disc, u0, trial_iter=15, max_trials=8):
             if not monotone(2.0 * eta):
                 break
             eta *= 2.0
-        return eta
+        return eta, True
     for _ in range(max_trials):
         eta *= 0.5
         if monotone(eta):
-            break
-    return eta
+            return eta, True
+    return eta, False
 
 
 def _convergence_summary(conv, iterations):
@@ -324,6 +337,7 @@ def adams_order_accuracy(orders=(1, 2, 3, 4), N_lq=50, N_pr=100):
         # problem unbounded below; a physically impossible optimum flags it.
         d = discretize(lq, N_lq, order=k, jacobian="analytic")
         r = minimize(d, np.zeros((N_lq, 1)), method="l-bfgs-b", max_iter=500)
+        out["lq"].setdefault("messages", {})[str(k)] = r.message
         if np.isfinite(r.cost) and r.cost >= 0.0:
             out["lq"]["error"][str(k)] = abs(r.cost - J_lq)
         else:
@@ -331,6 +345,8 @@ def adams_order_accuracy(orders=(1, 2, 3, 4), N_lq=50, N_pr=100):
         d = discretize(pr, N_pr, order=k, jacobian="central")
         r = minimize(d, np.ones((N_pr, 1)), method="l-bfgs-b", max_iter=500)
         x2 = float(r.x[-1, 1])
+        out["parallel_reactions"].setdefault("messages", {})[str(k)] = r.message
+        out["parallel_reactions"].setdefault("penalty", {})[str(k)] = float(r.cost + x2)
         if np.isfinite(x2) and 0.0 <= x2 <= 1.0:
             out["parallel_reactions"]["error"][str(k)] = abs(-x2 - ex.PARALLEL_REACTIONS_J)
         else:
@@ -411,13 +427,14 @@ def claims(results) -> list:
     M = results["setting"]["iterations"]
     gd, fig1, oth = cv["gd_constant"], cv["dy_fig1"], cv["dy_beta_other"]
     gd_hit = gd["iterations_to_dy400"]
-    ratio = (gd_hit / M) if gd_hit else None
+    dy_hit = fig1["iterations_to_dy400"] or M
+    ratio = (gd_hit / dy_hit) if gd_hit else None
     txt = (f"target: DY's cost after M = {M} (beta_max = {fig1['beta_max']}), "
            f"J = {cv['target_cost_dy_at_M']:.4g}; GD (constant eta = {gd['eta']:.3g}) "
            + (f"reached it in {gd_hit} iterations (x{ratio:.1f})" if gd_hit else
               f"did not reach it in {gd['n_iter']} iterations (final J {gd['final_cost']:.4g})")
            + f"; DY with beta_max = {oth['beta_max']}: final J {oth['final_cost']:.4g} after M")
-    many = (gd_hit is None and gd["n_iter"] >= 10 * M) or (ratio is not None and ratio >= 8)
+    many = (gd_hit is None and gd["n_iter"] >= 10 * dy_hit) or (ratio is not None and ratio >= 8)
     b_lo, b_hi = sorted([(fig1["beta_max"], cv["target_cost_dy_at_M"]),
                          (oth["beta_max"], oth["final_cost"])])
     faster_big_beta = b_hi[1] < b_lo[1]

@@ -101,7 +101,8 @@ class Problem:
         self.x0 = _as_finite_vector(x0, "x0")
         if self.x0.size == 0:
             raise ValueError("x0 must have at least one state, got an empty array")
-        if not isinstance(tf, numbers.Real) or not np.isfinite(tf) or tf <= 0:
+        if isinstance(tf, bool) or not isinstance(tf, numbers.Real) or not np.isfinite(tf) \
+                or tf <= 0:
             raise ValueError(f"tf must be a finite float > 0, got {tf!r}")
         self.tf = float(tf)
         if isinstance(n_u, bool) or not isinstance(n_u, numbers.Integral) or n_u < 1:
@@ -117,6 +118,8 @@ class Problem:
                             f"for float64[::1]), got {type(params).__name__}") from exc
         if self.params.ndim != 1:
             raise ValueError(f"params must be a 1-D float array, got shape {self.params.shape}")
+        if not np.all(np.isfinite(self.params)):
+            raise ValueError("params must be finite, got NaN or inf entries")
 
         if dynamics is None:
             raise TypeError("dynamics is required: a numba function phi(x, u, t, p) -> dx/dt")

@@ -128,3 +128,17 @@ def test_driver_configuration_steers_with_u0():
     ref = vehicle.simulate(np.full(n + 1, np.radians(1.5)), tf=0.6, dt=0.003)
     assert np.allclose(drv.x, ref.x, rtol=1e-12, atol=1e-12)
     assert drv.r[-1] > 0.05  # a left turn
+
+
+def test_exit_condition_uses_the_models_lateral_velocity():
+    """b[1] of eq. (45) is the dY/dt the model integrates, roll and pitch terms included."""
+    t = np.linspace(0, TF, 11)
+    man = M.DoubleLaneChange()
+    sim = vehicle.simulate(lambda tt: np.radians(3.0) * np.sin(2.0 * tt), tf=TF, dt=TAU)
+    p = np.concatenate([sim.p, M.manoeuvre_block(man, t, t, 0 * t)])
+    for i in (100, 250, N):
+        x = np.ascontiguousarray(sim.x[i])
+        assert abs(x[L.IP]) + abs(x[L.IPHI]) > 1e-4          # the body rolls here
+        ydot = vehicle.rhs10(x, np.zeros(2), sim.t[i], sim.p)[L.IY]
+        assert M.exit_conditions(x, p)[1] == pytest.approx(ydot, rel=1e-12, abs=1e-15)
+        assert M.exit_conditions(x, p)[0] == x[L.IY]

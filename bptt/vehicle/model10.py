@@ -24,11 +24,12 @@ from numba import njit
 from . import layout as L
 from .common import corner, delta_f_at, diff_transfer, put4, smooth_pos, wheel_accel
 
-__all__ = ["rhs10", "outputs10"]
+__all__ = ["rhs10", "outputs10", "ground_velocity10"]
 
 
 @njit(cache=True, fastmath=False)
-def _eval10(x, u, t, p, xd, out, want):
+def _kinematics(x, p):
+    """Euler-angle rates, CG velocity in the yaw frame and ground-point velocity (ug, vg)."""
     U = x[L.IU]
     V = x[L.IV]
     W = x[L.IW]
@@ -37,22 +38,7 @@ def _eval10(x, u, t, p, xd, out, want):
     R = x[L.IR]
     phi = x[L.IPHI]
     th = x[L.ITHETA]
-    psi = x[L.IPSI]
-    z = x[L.IZ]
-    dr = x[L.IDR]
-    dT = x[L.IDT]
-    ms = p[L.P_MS]
-    muf = p[L.P_MUF]
-    mur = p[L.P_MUR]
-    a = p[L.P_A]
-    b = p[L.P_B]
-    yf = 0.5 * p[L.P_TF]
-    yr = 0.5 * p[L.P_TR]
     hs = p[L.P_HS]
-    g = p[L.P_G]
-    mu = p[L.P_MU]
-    M = ms + 2.0 * (muf + mur)
-
     sphi = np.sin(phi)
     cphi = np.cos(phi)
     sth = np.sin(th)
@@ -74,6 +60,47 @@ def _eval10(x, u, t, p, xd, out, want):
     ddy = -hs * cphi * phid
     ug = uc - (ddx - psid * dy)
     vg = vc - (ddy + psid * dx)
+    return sphi, cphi, sth, cth, phid, thd, psid, uc, vc, wc, dx, dy, ug, vg
+
+
+@njit(cache=True, fastmath=False)
+def ground_velocity10(x, p):
+    """Inertial velocity ``(dX/dt, dY/dt)`` of the ground point of the 10-DOF model.
+
+    The same kinematics as the right-hand side (roll and pitch terms included),
+    for final conditions such as eq. (45).
+    """
+    res = _kinematics(x, p)
+    ug, vg = res[12], res[13]
+    psi = x[L.IPSI]
+    return np.cos(psi) * ug - np.sin(psi) * vg, np.sin(psi) * ug + np.cos(psi) * vg
+
+
+@njit(cache=True, fastmath=False)
+def _eval10(x, u, t, p, xd, out, want):
+    U = x[L.IU]
+    V = x[L.IV]
+    W = x[L.IW]
+    P = x[L.IP]
+    Q = x[L.IQ]
+    R = x[L.IR]
+    psi = x[L.IPSI]
+    z = x[L.IZ]
+    dr = x[L.IDR]
+    dT = x[L.IDT]
+    ms = p[L.P_MS]
+    muf = p[L.P_MUF]
+    mur = p[L.P_MUR]
+    a = p[L.P_A]
+    b = p[L.P_B]
+    yf = 0.5 * p[L.P_TF]
+    yr = 0.5 * p[L.P_TR]
+    hs = p[L.P_HS]
+    g = p[L.P_G]
+    mu = p[L.P_MU]
+    M = ms + 2.0 * (muf + mur)
+
+    sphi, cphi, sth, cth, phid, thd, psid, _, _, wc, dx, dy, ug, vg = _kinematics(x, p)
 
     # --- suspension: compression s = -(vertical displacement of the body corner)
     hh = hs * (1.0 - cphi * cth)

@@ -361,7 +361,7 @@ class VehicleParams:
         p[L.P_LKYR] = self.lambda_ky_rear
         p[L.P_MIRROR] = 1.0 if self.mirror_right_tyres else 0.0
         p[L.P_TYRE:L.P_TYRE + L.N_TYRE] = self.tyre.to_array()
-        p[L.P_DRIVER] = 1.0 if str(actuators).lower() == "driver" else 0.0
+        p[L.P_DRIVER] = 1.0 if str(actuators).lower().replace(" ", "") == "driver" else 0.0
         p[L.P_SDF] = self.scale_delta_f
         p[L.P_DF_N] = df.size
         p[L.P_DF_DT] = dt
