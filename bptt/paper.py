@@ -264,15 +264,30 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     return results
 
 
-def _corridor_metrics(rec, man):
+def _corridor_metrics(rec, man, merge_gap=0.25):
+    """Corridor use of a trajectory: worst violation and the contacts with the bounds.
+
+    A contact is a stretch within 2 % of the half-width from a bound; stretches on
+    the same bound separated by less than ``merge_gap`` seconds count as one
+    contact (``corridor_contacts``); ``corridor_contacts_raw`` counts them all.
+    """
+    t = rec["t"]
     Yr = man.Y_R(rec["X"])
-    viol = np.abs(rec["Y"] - Yr) - man.Y_offset
+    d = rec["Y"] - Yr
+    viol = np.abs(d) - man.Y_offset
     touch = viol > -0.02 * man.Y_offset
-    # count separate contact episodes with the bounds
-    episodes = int(np.sum(np.diff(touch.astype(int)) == 1) + int(touch[0]))
-    vy = float(rec["vY"][-1])
-    return {"max_corridor_violation_m": float(viol.max()), "corridor_contacts": episodes,
-            "final_Y_m": float(rec["Y"][-1]), "final_vy_ms": float(vy)}
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], touch.astype(int), [0]])))
+    episodes = [(t[a], t[b - 1], np.sign(d[a])) for a, b in zip(edges[::2], edges[1::2])]
+    merged = []
+    for start, end, side in episodes:
+        if merged and merged[-1][2] == side and start - merged[-1][1] < merge_gap:
+            merged[-1] = (merged[-1][0], end, side)
+        else:
+            merged.append((start, end, side))
+    return {"max_corridor_violation_m": float(viol.max()), "corridor_contacts": len(merged),
+            "corridor_contacts_raw": len(episodes),
+            "contact_times_s": [[round(float(a), 3), round(float(b), 3)] for a, b, _ in merged],
+            "final_Y_m": float(rec["Y"][-1]), "final_vy_ms": float(rec["vY"][-1])}
 
 
 def _best_constant_eta(disc, u0, trial_iter=15, max_trials=8):
@@ -406,7 +421,9 @@ def claims(results) -> list:
     worse6 = f6["rms_ey_m"] > f1["rms_ey_m"]
     add("3. Fig. 6 (roll minimisation, driver): touches the corridor at three points; large "
         "reduction of a_y and roll; worse tracking",
-        f"{touches} contact episodes (max violation {f6['max_corridor_violation_m']:.3f} m); peak "
+        f"{touches} contacts ({f6.get('corridor_contacts_raw', touches)} before merging "
+        f"same-bound stretches < 0.25 s apart; max violation "
+        f"{f6['max_corridor_violation_m']:.3f} m); peak "
         f"a_y {f6['peak_ay_g']:.2f} g vs {f1['peak_ay_g']:.2f} g, roll "
         f"{f6['peak_roll_deg']:.2f} vs {f1['peak_roll_deg']:.2f} deg; RMS error "
         f"{f6['rms_ey_m']:.2f} m vs {f1['rms_ey_m']:.2f} m",
@@ -415,8 +432,8 @@ def claims(results) -> list:
     add("4. Fig. 7 (roll minimisation, TVD): understeer near the a_y peak, touches the inner "
         "bound; r, a_y and roll fall against the passive car; worse tracking",
         f"peak roll {f7['peak_roll_deg']:.2f} vs {p1['peak_roll_deg']:.2f} deg passive; peak a_y "
-        f"{f7['peak_ay_g']:.2f} vs {p1['peak_ay_g']:.2f} g; {f7['corridor_contacts']} contact "
-        f"episodes; RMS error {f7['rms_ey_m']:.2f} vs {p1['rms_ey_m']:.2f} m passive",
+        f"{f7['peak_ay_g']:.2f} vs {p1['peak_ay_g']:.2f} g; {f7['corridor_contacts']} contact(s) "
+        f"with the corridor; RMS error {f7['rms_ey_m']:.2f} vs {p1['rms_ey_m']:.2f} m passive",
         _verdict(fell and f7["corridor_contacts"] >= 1 and f7["rms_ey_m"] > p1["rms_ey_m"], fell))
     order = p1["peak_roll_deg"] > f7["peak_roll_deg"] > f6["peak_roll_deg"]
     add("5. Fig. 8: roll, a_y, r of passive car, TVD and ideal driver side by side (roll "
