@@ -142,3 +142,18 @@ def test_exit_condition_uses_the_models_lateral_velocity():
         ydot = vehicle.rhs10(x, np.zeros(2), sim.t[i], sim.p)[L.IY]
         assert M.exit_conditions(x, p)[1] == pytest.approx(ydot, rel=1e-12, abs=1e-15)
         assert M.exit_conditions(x, p)[0] == x[L.IY]
+
+
+def test_corridor_contacts_merge_short_gaps(man):
+    t = np.arange(0, 6.0001, 0.003)
+    X = 22.0 * t
+    on = np.zeros_like(t)
+    on[(t > 1.0) & (t < 1.5)] = 1.0      # upper bound, then a 0.1 s lift-off
+    on[(t > 1.6) & (t < 2.0)] = 1.0
+    on[(t > 3.0) & (t < 3.5)] = -1.0     # lower bound
+    on[(t > 4.5) & (t < 5.0)] = 1.0      # upper bound again, 2.5 s later
+    rec = {"t": t, "X": X, "Y": man.Y_R(X) + man.Y_offset * on, "vY": 0 * t}
+    m = paper._corridor_metrics(rec, man)
+    assert m["corridor_contacts_raw"] == 4
+    assert m["corridor_contacts"] == 3
+    assert m["max_corridor_violation_m"] == pytest.approx(0.0, abs=1e-12)
