@@ -8,6 +8,7 @@ from . import layout as L
 from .tyre import tyre_side
 
 __all__ = ["delta_f_at", "corner", "wheel_accel", "diff_transfer", "smooth_pos", "put4",
+           "four_corners", "put_corner_outputs",
            "smoothstep"]
 
 
@@ -107,3 +108,52 @@ def put4(out, i, fl, fr, rl, rr):
     out[i + 1] = fr
     out[i + 2] = rl
     out[i + 3] = rr
+
+
+@njit(cache=True, fastmath=False)
+def four_corners(ug, vg, psid, a, b, yf, yr, df, dr, dT, Fz, x, i_om, p, mu, xd):
+    """Tyres, rear differential and wheel spin at the four corners, shared by both models.
+
+    ``ug, vg, psid``: ground-point velocity and yaw rate in the yaw frame; ``a, b``
+    axle distances and ``yf, yr`` half-tracks; ``Fz`` the loads (fl, fr, rl, rr).
+    The wheel speeds are ``x[i_om:i_om+4]``; their derivatives are written to
+    ``xd[i_om:i_om+4]``. Returns ``(Fx, Fy, kappa, tan_alpha)`` as 4-tuples
+    (fl, fr, rl, rr, yaw frame), the realised transfer ``dTe`` and the drag ``Fa``.
+    """
+    lkf = p[L.P_LKYF]
+    lkr = p[L.P_LKYR]
+    om_fl = x[i_om]
+    om_fr = x[i_om + 1]
+    om_rl = x[i_om + 2]
+    om_rr = x[i_om + 3]
+    Fz_fl, Fz_fr, Fz_rl, Fz_rr = Fz
+    Fx_fl, Fy_fl, fw_fl, k_fl, ta_fl = corner(ug - psid * yf, vg + psid * a, df, om_fl,
+                                              Fz_fl, p, lkf, mu, False)
+    Fx_fr, Fy_fr, fw_fr, k_fr, ta_fr = corner(ug + psid * yf, vg + psid * a, df, om_fr,
+                                              Fz_fr, p, lkf, mu, True)
+    Fx_rl, Fy_rl, fw_rl, k_rl, ta_rl = corner(ug - psid * yr, vg - psid * b, dr, om_rl,
+                                              Fz_rl, p, lkr, mu, False)
+    Fx_rr, Fy_rr, fw_rr, k_rr, ta_rr = corner(ug + psid * yr, vg - psid * b, dr, om_rr,
+                                              Fz_rr, p, lkr, mu, True)
+    dTe = diff_transfer(dT, om_rl, om_rr, p)
+    Td = 0.5 * (p[L.P_TDRIVE] + p[L.P_KV] * (p[L.P_VSET] - ug))
+    iwf = p[L.P_IWF]
+    iwr = p[L.P_IWR]
+    xd[i_om] = wheel_accel(0.0, fw_fl, Fz_fl, om_fl, iwf, p)
+    xd[i_om + 1] = wheel_accel(0.0, fw_fr, Fz_fr, om_fr, iwf, p)
+    xd[i_om + 2] = wheel_accel(Td - 0.5 * dTe, fw_rl, Fz_rl, om_rl, iwr, p)
+    xd[i_om + 3] = wheel_accel(Td + 0.5 * dTe, fw_rr, Fz_rr, om_rr, iwr, p)
+    Fa = -0.5 * p[L.P_RHO] * p[L.P_CDA] * ug * abs(ug)
+    return ((Fx_fl, Fx_fr, Fx_rl, Fx_rr), (Fy_fl, Fy_fr, Fy_rl, Fy_rr),
+            (k_fl, k_fr, k_rl, k_rr), (ta_fl, ta_fr, ta_rl, ta_rr), dTe, Fa)
+
+
+@njit(cache=True, fastmath=False)
+def put_corner_outputs(out, Fz, Fx, Fy, kappa, ta):
+    """The per-corner blocks of the derived outputs (loads, forces, slips, slip angles)."""
+    put4(out, L.O_FZ, Fz[0], Fz[1], Fz[2], Fz[3])
+    put4(out, L.O_FX, Fx[0], Fx[1], Fx[2], Fx[3])
+    put4(out, L.O_FY, Fy[0], Fy[1], Fy[2], Fy[3])
+    put4(out, L.O_KAPPA, kappa[0], kappa[1], kappa[2], kappa[3])
+    put4(out, L.O_ALPHA, np.arctan(ta[0]), np.arctan(ta[1]), np.arctan(ta[2]),
+         np.arctan(ta[3]))

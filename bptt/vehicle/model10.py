@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from . import layout as L
-from .common import corner, delta_f_at, diff_transfer, put4, smooth_pos, wheel_accel
+from .common import delta_f_at, four_corners, put_corner_outputs, smooth_pos
 
 __all__ = ["rhs10", "outputs10", "ground_velocity10"]
 
@@ -145,33 +145,13 @@ def _eval10(x, u, t, p, xd, out, want):
 
     # --- tyres
     df = delta_f_at(t, p) + p[L.P_DRIVER] * p[L.P_SDF] * u[0]  # driver: u[0] steers
-    lkf = p[L.P_LKYF]
-    lkr = p[L.P_LKYR]
-    om_fl = x[L.IOM_FL]
-    om_fr = x[L.IOM_FR]
-    om_rl = x[L.IOM_RL]
-    om_rr = x[L.IOM_RR]
-    Fx_fl, Fy_fl, fw_fl, k_fl, ta_fl = corner(ug - psid * yf, vg + psid * a, df, om_fl,
-                                              Fz_fl, p, lkf, mu, False)
-    Fx_fr, Fy_fr, fw_fr, k_fr, ta_fr = corner(ug + psid * yf, vg + psid * a, df, om_fr,
-                                              Fz_fr, p, lkf, mu, True)
-    Fx_rl, Fy_rl, fw_rl, k_rl, ta_rl = corner(ug - psid * yr, vg - psid * b, dr, om_rl,
-                                              Fz_rl, p, lkr, mu, False)
-    Fx_rr, Fy_rr, fw_rr, k_rr, ta_rr = corner(ug + psid * yr, vg - psid * b, dr, om_rr,
-                                              Fz_rr, p, lkr, mu, True)
-
-    # --- wheels and differential
-    dTe = diff_transfer(dT, om_rl, om_rr, p)
-    Td = 0.5 * (p[L.P_TDRIVE] + p[L.P_KV] * (p[L.P_VSET] - ug))
-    iwf = p[L.P_IWF]
-    iwr = p[L.P_IWR]
-    xd[L.IOM_FL] = wheel_accel(0.0, fw_fl, Fz_fl, om_fl, iwf, p)
-    xd[L.IOM_FR] = wheel_accel(0.0, fw_fr, Fz_fr, om_fr, iwf, p)
-    xd[L.IOM_RL] = wheel_accel(Td - 0.5 * dTe, fw_rl, Fz_rl, om_rl, iwr, p)
-    xd[L.IOM_RR] = wheel_accel(Td + 0.5 * dTe, fw_rr, Fz_rr, om_rr, iwr, p)
+    Fz = (Fz_fl, Fz_fr, Fz_rl, Fz_rr)
+    Fx, Fy, kap, tan_a, dTe, Fa = four_corners(ug, vg, psid, a, b, yf, yr, df, dr, dT, Fz,
+                                               x, L.IOM_FL, p, mu, xd)
+    Fx_fl, Fx_fr, Fx_rl, Fx_rr = Fx
+    Fy_fl, Fy_fr, Fy_rl, Fy_rr = Fy
 
     # --- forces on the whole car (yaw frame), horizontal acceleration
-    Fa = -0.5 * p[L.P_RHO] * p[L.P_CDA] * ug * abs(ug)
     FX = (Fx_fl + Fx_fr) + (Fx_rl + Fx_rr) + Fa
     FY = (Fy_fl + Fy_fr) + (Fy_rl + Fy_rr)
     agx = FX / M
@@ -255,12 +235,7 @@ def _eval10(x, u, t, p, xd, out, want):
         out[L.O_UG] = ug
         out[L.O_VG] = vg
         out[L.O_PSID] = psid
-        put4(out, L.O_FZ, Fz_fl, Fz_fr, Fz_rl, Fz_rr)
-        put4(out, L.O_FX, Fx_fl, Fx_fr, Fx_rl, Fx_rr)
-        put4(out, L.O_FY, Fy_fl, Fy_fr, Fy_rl, Fy_rr)
-        put4(out, L.O_KAPPA, k_fl, k_fr, k_rl, k_rr)
-        put4(out, L.O_ALPHA, np.arctan(ta_fl), np.arctan(ta_fr), np.arctan(ta_rl),
-             np.arctan(ta_rr))
+        put_corner_outputs(out, Fz, Fx, Fy, kap, tan_a)
         out[L.O_MZ] = Mz
 
 

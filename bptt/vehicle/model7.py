@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from . import layout as L
-from .common import corner, delta_f_at, diff_transfer, put4, smooth_pos, wheel_accel
+from .common import delta_f_at, four_corners, put_corner_outputs, smooth_pos
 
 __all__ = ["rhs7", "outputs7"]
 
@@ -55,29 +55,11 @@ def _eval7(x, u, t, p, xd, out, want):
     Fz_rl = smooth_pos(f0r - dfr, fze)
     Fz_rr = smooth_pos(f0r + dfr, fze)
     df = delta_f_at(t, p) + p[L.P_DRIVER] * p[L.P_SDF] * u[0]  # driver: u[0] steers
-    lkf = p[L.P_LKYF]
-    lkr = p[L.P_LKYR]
-    om_fl = x[L.J_OM_FL]
-    om_fr = x[L.J_OM_FR]
-    om_rl = x[L.J_OM_RL]
-    om_rr = x[L.J_OM_RR]
-    Fx_fl, Fy_fl, fw_fl, k_fl, ta_fl = corner(U - R * yf, V + R * a, df, om_fl, Fz_fl, p,
-                                              lkf, mu, False)
-    Fx_fr, Fy_fr, fw_fr, k_fr, ta_fr = corner(U + R * yf, V + R * a, df, om_fr, Fz_fr, p,
-                                              lkf, mu, True)
-    Fx_rl, Fy_rl, fw_rl, k_rl, ta_rl = corner(U - R * yr, V - R * b, dr, om_rl, Fz_rl, p,
-                                              lkr, mu, False)
-    Fx_rr, Fy_rr, fw_rr, k_rr, ta_rr = corner(U + R * yr, V - R * b, dr, om_rr, Fz_rr, p,
-                                              lkr, mu, True)
-    dTe = diff_transfer(dT, om_rl, om_rr, p)
-    Td = 0.5 * (p[L.P_TDRIVE] + p[L.P_KV] * (p[L.P_VSET] - U))
-    iwf = p[L.P_IWF]
-    iwr = p[L.P_IWR]
-    xd[L.J_OM_FL] = wheel_accel(0.0, fw_fl, Fz_fl, om_fl, iwf, p)
-    xd[L.J_OM_FR] = wheel_accel(0.0, fw_fr, Fz_fr, om_fr, iwf, p)
-    xd[L.J_OM_RL] = wheel_accel(Td - 0.5 * dTe, fw_rl, Fz_rl, om_rl, iwr, p)
-    xd[L.J_OM_RR] = wheel_accel(Td + 0.5 * dTe, fw_rr, Fz_rr, om_rr, iwr, p)
-    Fa = -0.5 * p[L.P_RHO] * p[L.P_CDA] * U * abs(U)
+    Fz = (Fz_fl, Fz_fr, Fz_rl, Fz_rr)
+    Fx, Fy, kap, tan_a, dTe, Fa = four_corners(U, V, R, a, b, yf, yr, df, dr, dT, Fz,
+                                               x, L.J_OM_FL, p, mu, xd)
+    Fx_fl, Fx_fr, Fx_rl, Fx_rr = Fx
+    Fy_fl, Fy_fr, Fy_rl, Fy_rr = Fy
     FX = (Fx_fl + Fx_fr) + (Fx_rl + Fx_rr) + Fa
     FY = (Fy_fl + Fy_fr) + (Fy_rl + Fy_rr)
     Mz = (a * (Fy_fl + Fy_fr) - b * (Fy_rl + Fy_rr)) \
@@ -103,12 +85,7 @@ def _eval7(x, u, t, p, xd, out, want):
         out[L.O_UG] = U
         out[L.O_VG] = V
         out[L.O_PSID] = R
-        put4(out, L.O_FZ, Fz_fl, Fz_fr, Fz_rl, Fz_rr)
-        put4(out, L.O_FX, Fx_fl, Fx_fr, Fx_rl, Fx_rr)
-        put4(out, L.O_FY, Fy_fl, Fy_fr, Fy_rl, Fy_rr)
-        put4(out, L.O_KAPPA, k_fl, k_fr, k_rl, k_rr)
-        put4(out, L.O_ALPHA, np.arctan(ta_fl), np.arctan(ta_fr), np.arctan(ta_rl),
-             np.arctan(ta_rr))
+        put_corner_outputs(out, Fz, Fx, Fy, kap, tan_a)
         out[L.O_MZ] = Mz
 
 

@@ -16,26 +16,25 @@ __all__ = ["initial_state", "initial_state7", "make_params", "make_problem", "si
            "trajectory_outputs", "delta_f_samples"]
 
 
+def _rolling_start(n, i_u, i_om, U0, params):
+    vp = VehicleParams() if params is None else params
+    if not np.isfinite(U0) or U0 <= 0:
+        raise ValueError(f"U0 must be > 0, got {U0}")
+    x = np.zeros(n)
+    x[i_u] = U0
+    x[i_om:i_om + 4] = U0 / vp.R_wheel
+    return x
+
+
 def initial_state(U0: float = 22.0, params: VehicleParams | None = None) -> np.ndarray:
     """10-DOF state driving straight at U0 (m/s): wheels rolling at U0/R, body in
     its static suspension equilibrium (zero deflections, no initial bounce)."""
-    vp = VehicleParams() if params is None else params
-    if not np.isfinite(U0) or U0 <= 0:
-        raise ValueError(f"U0 must be > 0, got {U0}")
-    x = np.zeros(L.N_STATES)
-    x[L.IU] = U0
-    x[L.IOM_FL:L.IOM_RR + 1] = U0 / vp.R_wheel
-    return x
+    return _rolling_start(L.N_STATES, L.IU, L.IOM_FL, U0, params)
 
 
 def initial_state7(U0: float = 22.0, params: VehicleParams | None = None) -> np.ndarray:
-    vp = VehicleParams() if params is None else params
-    if not np.isfinite(U0) or U0 <= 0:
-        raise ValueError(f"U0 must be > 0, got {U0}")
-    x = np.zeros(L.N_STATES_7)
-    x[L.J_U] = U0
-    x[L.J_OM_FL:L.J_OM_RR + 1] = U0 / vp.R_wheel
-    return x
+    """7-DOF state driving straight at U0 (m/s), wheels rolling at U0/R."""
+    return _rolling_start(L.N_STATES_7, L.J_U, L.J_OM_FL, U0, params)
 
 
 def delta_f_samples(delta_f, N: int, dt: float) -> np.ndarray:
