@@ -31,7 +31,6 @@ __all__ = ["Setting", "record", "metrics", "run_case", "run", "load", "CASES"]
 
 TF, TAU = 6.0, 0.003
 N = int(round(TF / TAU))
-RECORD_KEYS = ("t", "X", "Y", "U", "V", "psi", "vY", "r", "phi", "beta", "ay", "delta_f", "delta_r", "dT")
 
 #: name -> (figure, actuators, mu, task, steering source, description)
 CASES = {
@@ -195,7 +194,8 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
 
     # Fig. 1: ideal driver, front steering optimised
     log("Fig. 1: ideal driver at mu = 1 (tracking)")
-    rec1, res1, wall, _ = run_case(s, "driver", 1.0, "tracking", progress=progress, label="fig1")
+    rec1, res1, wall, disc1 = run_case(s, "driver", 1.0, "tracking", progress=progress,
+                                       label="fig1")
     done("fig1", rec1, res1, wall, ref0)
     df1 = rec1["delta_f"][:N].copy()
     ref1 = {"t": t, "X": rec1["X"], "Y": rec1["Y"]}
@@ -230,7 +230,6 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     # Convergence claim: plain gradient (constant eta) vs Dai-Yuan, and beta_max
     log(f"Convergence: gradient descent, constant eta, {gd_iterations} iterations")
     conv = {}
-    disc1 = build(s, "driver", 1.0, "tracking", None, None)
     u0 = np.zeros((N, 2))
     eta_gd, eta_ok = _best_constant_eta(disc1, u0)
     if not eta_ok:
