@@ -19,12 +19,12 @@ vehicle
     The 10-DOF vehicle model of Sec. V.A (imported on first use).
 """
 from .adams import adams_bashforth_coefficients, adams_bashforth_fractions
-from .discrete import Discretization, NonFiniteError, discretize
+from .discrete import Discretization, NonFiniteError, Trajectory, discretize
 from .optimize import OptimizeResult, minimize
 from .problem import Problem
 
 __all__ = ["Problem", "discretize", "Discretization", "minimize", "OptimizeResult",
-           "NonFiniteError", "adams_bashforth_coefficients", "adams_bashforth_fractions"]
+           "NonFiniteError", "Trajectory", "adams_bashforth_coefficients", "adams_bashforth_fractions"]
 __version__ = "0.1.0"
 
 

@@ -2,19 +2,45 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from . import _kernels as K
 from .adams import _check_order, adams_bashforth_coefficients
 from .problem import Problem
 
-__all__ = ["Discretization", "discretize", "NonFiniteError"]
+__all__ = ["Discretization", "Trajectory", "discretize", "NonFiniteError"]
 
 _JACOBIANS = {"forward": K.FORWARD, "central": K.CENTRAL, "analytic": K.ANALYTIC}
 
 
 class NonFiniteError(FloatingPointError):
     """A state, cost or gradient became NaN or infinite."""
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """One forward pass of the discrete map, eqs. (11), (15)–(16).
+
+    Attributes
+    ----------
+    u : (N, n_u)     the controls that produced it
+    x : (N+1, n_x)   states ``x(0..N)``
+    c : (N+1,)       cost state ``x_{n+1}`` of eq. (11)
+    f : (N+1, n_x)   slopes ``phi(x(i), u(i), t_i)``; row ``N`` is unused (zero)
+    fc : (N+1,)      penalised running cost ``F(x(i), u(i), t_i)`` of eq. (8)
+    cost : float     ``J = Phi(x(N)) + x_{n+1}(N)``, eqs. (12), (19)
+
+    Every call of :meth:`Discretization.trajectory` returns fresh arrays, so a
+    trajectory stays valid whatever is computed afterwards.
+    """
+    u: np.ndarray
+    x: np.ndarray
+    c: np.ndarray
+    f: np.ndarray
+    fc: np.ndarray
+    cost: float
 
 
 def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forward"):
@@ -42,7 +68,8 @@ class Discretization:
 
     The gradient is exact for the map the code computes (RK4 start-up and
     penalty terms included), up to the finite-difference error of the basic
-    Jacobians.
+    Jacobians. Every method computes from its own arguments only: results do
+    not depend on which method ran before.
     """
 
     def __init__(self, problem: Problem, N: int, order: int = 1, jacobian: str = "forward"):
@@ -64,17 +91,13 @@ class Discretization:
         self.tau = problem.tf / self.N
         self.t = np.arange(self.N + 1) * self.tau
         self.coefficients = adams_bashforth_coefficients(self.order)
-        n = problem.n_x
-        self.n_x, self.n_u = n, problem.n_u
+        self.n_x, self.n_u = problem.n_x, problem.n_u
         self._fns = problem.functions()
-        self._Xs = np.empty((self.N + 1, n))
-        self._C = np.empty(self.N + 1)
-        self._Fs = np.zeros((self.N + 1, n))
-        self._Fc = np.zeros(self.N + 1)
-        self._Lam = np.empty((self.N + 1, n))
 
-    # -- helpers -----------------------------------------------------------
-    def _check_u(self, u) -> np.ndarray:
+    # -- inputs --------------------------------------------------------------
+    def check_u(self, u) -> np.ndarray:
+        """``u`` as a C-contiguous float64 array of shape ``(N, n_u)`` (a flat
+        ``(N * n_u,)`` vector is reshaped); raises on a wrong shape or NaN/inf."""
         try:
             arr = np.ascontiguousarray(u, dtype=np.float64)
         except (TypeError, ValueError) as exc:
@@ -87,69 +110,66 @@ class Discretization:
             raise ValueError("u must be finite, got NaN or inf entries")
         return arr
 
-    @property
-    def _dyn(self):
+    def _args(self):
+        # the four running-cost callables and their weights, in kernel order
         phi, F0, g, h = self._fns[:4]
         pr = self.problem
         return phi, F0, g, h, pr.inequality_weight, pr.equality_weight
 
-    def _forward(self, u):
-        u = self._check_u(u)
-        phi, F0, g, h, wg, wh = self._dyn
-        status = K.forward(phi, F0, g, h, wg, wh, self.problem.params, self.problem.x0, u,
-                           self.tau, self.coefficients, self._Xs, self._C, self._Fs, self._Fc)
+    # -- forward pass ----------------------------------------------------------
+    def trajectory(self, u) -> Trajectory:
+        """One forward pass, eqs. (15)–(16): states, cost state, slopes and ``J``."""
+        u = self.check_u(u)
+        N, n = self.N, self.n_x
+        x, c = np.empty((N + 1, n)), np.empty(N + 1)
+        f, fc = np.zeros((N + 1, n)), np.zeros(N + 1)
+        pr = self.problem
+        status = K.forward(*self._args(), pr.params, pr.x0, u, self.tau, self.coefficients,
+                           x, c, f, fc)
         if status >= 0:
             raise NonFiniteError(
                 f"the state or its derivative became non-finite at step {status} "
                 f"(t = {status * self.tau:.6g}): dynamics or running cost returned NaN/inf")
-        return u
+        J = c[N] + K.terminal(self._fns[4], self._fns[5], pr.final_weight, x[N], pr.params)
+        if not np.isfinite(J):
+            raise NonFiniteError(f"the cost is not finite: J = {J}")
+        return Trajectory(u=u, x=x, c=c, f=f, fc=fc, cost=float(J))
 
-    def _terminal(self):
-        pr = self.problem
-        return K.terminal(self._fns[4], self._fns[5], pr.final_weight, self._Xs[self.N], pr.params)
-
-    # -- public ------------------------------------------------------------
     def simulate(self, u, include_cost: bool = False) -> np.ndarray:
         """States ``x(0..N)``, shape ``(N+1, n_x)`` (eqs. (15)–(16)).
 
         With ``include_cost=True`` the cost state ``x_{n+1}`` of eq. (11) is
         appended as a last column.
         """
-        self._forward(u)
-        if include_cost:
-            return np.column_stack([self._Xs, self._C])
-        return self._Xs.copy()
+        tr = self.trajectory(u)
+        return np.column_stack([tr.x, tr.c]) if include_cost else tr.x
 
     def slopes(self, u) -> np.ndarray:
         """Slopes ``f(i) = phi(x(i), u(i), t_i)``, ``i = 0..N-1``, shape ``(N, n_x)``."""
-        self._forward(u)
-        return self._Fs[:self.N].copy()
+        return self.trajectory(u).f[:self.N].copy()
 
     def cost(self, u) -> float:
         """Discrete cost ``J = Phi(x(N)) + x_{n+1}(N)``, eqs. (12), (19)."""
-        self._forward(u)
-        J = self._C[self.N] + self._terminal()
-        if not np.isfinite(J):
-            raise NonFiniteError(f"the cost is not finite: J = {J}")
-        return float(J)
+        return self.trajectory(u).cost
 
-    def value_and_gradient(self, u):
-        """``(J, dJ/du)`` from one forward and one backward pass."""
-        u = self._forward(u)
-        J = self._C[self.N] + self._terminal()
-        if not np.isfinite(J):
-            raise NonFiniteError(f"the cost is not finite: J = {J}")
-        G = np.empty((self.N, self.n_u))
+    # -- backward pass -----------------------------------------------------------
+    def _adjoint(self, tr: Trajectory):
         pr = self.problem
+        G = np.empty((self.N, self.n_u))
+        lam = np.empty((self.N + 1, self.n_x))
         phi, F0, g, h, Phi0, b, jac = self._fns
         status = K.adjoint(phi, F0, g, h, Phi0, b, jac, pr.inequality_weight,
-                           pr.equality_weight, pr.final_weight, pr.params, self._mode, u,
-                           self.tau, self.coefficients, self._Xs, self._Fs, self._Fc,
-                           self._Lam, G)
+                           pr.equality_weight, pr.final_weight, pr.params, self._mode, tr.u,
+                           self.tau, self.coefficients, tr.x, tr.f, tr.fc, lam, G)
         if status >= 0:
             raise NonFiniteError(f"the adjoint became non-finite at step {status} "
                                  f"(t = {status * self.tau:.6g})")
-        return float(J), G
+        return G, lam
+
+    def value_and_gradient(self, u):
+        """``(J, dJ/du)`` from one forward and one backward pass."""
+        tr = self.trajectory(u)
+        return tr.cost, self._adjoint(tr)[0]
 
     def gradient(self, u, method: str = "adjoint") -> np.ndarray:
         """Gradient ``dJ/du(i)``, shape ``(N, n_u)``.
@@ -173,36 +193,57 @@ class Discretization:
         (already in the Adams history) held fixed; for ``k = 1``, and at ``i = 0``,
         it is the plain total derivative.
         """
-        self.value_and_gradient(u)
-        return self._Lam.copy()
+        return self._adjoint(self.trajectory(u))[1]
+
+    # -- pieces of the gradient, for the teaching recursion and second-order methods --
+    def point_jacobian(self, x, u, t, f, fc):
+        """Augmented basic Jacobians at one point, eq. (36): ``X`` (n+1, n+1), ``U`` (n+1, m).
+
+        ``f, fc`` is the slope at ``(x, u, t)`` (the base point of forward
+        differences). The last column of ``X`` (cost state) is zero.
+        """
+        n, m = self.n_x, self.n_u
+        JX, JU = np.empty((n, n)), np.empty((n, m))
+        JcX, JcU = np.empty((1, n)), np.empty((1, m))
+        phi, F0, g, h, wg, wh = self._args()
+        K.point_jacobian(phi, F0, g, h, self._fns[6], wg, wh, self.problem.params, self._mode, np.ascontiguousarray(x, dtype=np.float64),
+                         np.ascontiguousarray(u, dtype=np.float64), float(t),
+                         np.ascontiguousarray(f, dtype=np.float64), float(fc), JX, JU, JcX, JcU)
+        X, U = np.zeros((n + 1, n + 1)), np.empty((n + 1, m))
+        X[:n, :n], X[n, :n] = JX, JcX[0]
+        U[:n], U[n] = JU, JcU[0]
+        return X, U
 
     def jacobians(self, u):
-        """Basic augmented Jacobians at ``(x(i), u(i))``, eq. (36).
+        """Basic augmented Jacobians at every ``(x(i), u(i))``, eq. (36).
 
         Returns ``X`` (N, n+1, n+1) and ``U`` (N, n+1, m) of the augmented
         slope ``f = [phi; F]``; the last column of ``X`` (cost state) is zero.
         """
-        u = self._forward(u)
-        n, m = self.n_x, self.n_u
-        X = np.zeros((self.N, n + 1, n + 1))
-        Uj = np.zeros((self.N, n + 1, m))
+        tr = self.trajectory(u)
+        X = np.empty((self.N, self.n_x + 1, self.n_x + 1))
+        U = np.empty((self.N, self.n_x + 1, self.n_u))
         for i in range(self.N):
-            self._point_jacobian(self._Xs[i], u[i], self.t[i], self._Fs[i], self._Fc[i],
-                                 X[i], Uj[i])
-        return X, Uj
+            X[i], U[i] = self.point_jacobian(tr.x[i], tr.u[i], self.t[i], tr.f[i], tr.fc[i])
+        return X, U
 
-    def _point_jacobian(self, x, u, t, fb, fcb, X, U):
-        n, m = self.n_x, self.n_u
-        JX, JU = np.empty((n, n)), np.empty((n, m))
-        JcX, JcU = np.empty((1, n)), np.empty((1, m))
-        phi, F0, g, h, wg, wh = self._dyn
-        K.point_jacobian(phi, F0, g, h, self._fns[6], wg, wh, self.problem.params, self._mode,
-                         np.ascontiguousarray(x), np.ascontiguousarray(u), float(t),
-                         np.ascontiguousarray(fb), float(fcb), JX, JU, JcX, JcU)
-        X[:n, :n] = JX
-        X[n, :n] = JcX[0]
-        U[:n] = JU
-        U[n] = JcU[0]
+    def rk4_stages(self, tr: Trajectory, i: int):
+        """Stage points ``Z`` (4, n), slopes ``K`` (4, n) and cost slopes ``Kc`` (4,) of the
+        RK4 start-up step ``i`` of trajectory ``tr`` (bitwise those of the forward pass)."""
+        n = self.n_x
+        Z, Ks, Kc = np.empty((4, n)), np.empty((4, n)), np.empty(4)
+        K.rk4_stages(*self._args(), self.problem.params, tr.x[i].copy(), tr.u[i].copy(),
+                     float(self.t[i]), self.tau, tr.f[i].copy(), float(tr.fc[i]), Z, Ks, Kc)
+        return Z, Ks, Kc
+
+    def terminal_gradient(self, x) -> np.ndarray:
+        """``dPhi/dx`` at ``x`` (eq. (35)), by the differences the adjoint uses."""
+        pr = self.problem
+        out = np.empty(self.n_x)
+        mode = K.FORWARD if self._mode == K.FORWARD else K.CENTRAL
+        K.terminal_gradient(self._fns[4], self._fns[5], pr.final_weight, mode,
+                            np.ascontiguousarray(x, dtype=np.float64).copy(), pr.params, out)
+        return out
 
     def __repr__(self):
         return (f"Discretization(N={self.N}, order={self.order}, tau={self.tau:.4g}, "

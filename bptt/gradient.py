@@ -1,7 +1,7 @@
 """The paper's matrix recursion for the BPTT gradient, eqs. (22)–(35).
 
 Kept deliberately close to the text, for teaching and as an independent check
-of the fast adjoint in :mod:`bptt._kernels`: it forms the dense extended
+of the fast adjoint: it forms the dense extended
 Jacobians ``X~(i)`` (``nk x nk``) of eq. (33) and multiplies them, eq. (30),
 at a cost of ``O((nk)^3 N)``. The paper covers the Adams steps; the RK4
 start-up steps are handled here by forward sensitivities
@@ -13,27 +13,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _kernels as K
 from .adams import extended_jacobians
 
 __all__ = ["paper_gradient"]
 
 
-def _rk4_step_jacobians(disc, l, u):
+def _rk4_step_jacobians(disc, tr, l):
     """``d x(l+1) / d x(l)`` and ``d x(l+1) / d u(l)`` of one RK4 start-up step (augmented)."""
-    n, m, tau = disc.n_x, disc.n_u, disc.tau
-    na = n + 1
-    Z, Ks, Kc = np.empty((4, n)), np.empty((4, n)), np.empty(4)
-    phi, F0, g, h, wg, wh = disc._dyn
+    m, tau = disc.n_u, disc.tau
+    na = disc.n_x + 1
+    Z, Ks, Kc = disc.rk4_stages(tr, l)
     t = disc.t[l]
-    K.rk4_stages(phi, F0, g, h, wg, wh, disc.problem.params, disc._Xs[l].copy(), u[l].copy(),
-                 t, tau, disc._Fs[l].copy(), disc._Fc[l], Z, Ks, Kc)
     I = np.eye(na)
     kx, ku = [], []
     offs = (0.0, 0.5 * tau, 0.5 * tau, tau)
     for s in range(4):
-        A, B = np.zeros((na, na)), np.zeros((na, m))
-        disc._point_jacobian(Z[s], u[l], t + offs[s], Ks[s], Kc[s], A, B)
+        A, B = disc.point_jacobian(Z[s], tr.u[l], t + offs[s], Ks[s], Kc[s])
         if s == 0:
             zx, zu = I, np.zeros((na, m))
         else:
@@ -49,25 +44,20 @@ def _rk4_step_jacobians(disc, l, u):
 
 def paper_gradient(disc, u) -> np.ndarray:
     """``dJ/du(i)`` by eqs. (28)–(32) with the extended Jacobians (33)–(35)."""
-    u = disc._forward(u)
+    tr = disc.trajectory(u)
     N, n, m, k, tau = disc.N, disc.n_x, disc.n_u, disc.order, disc.tau
     a = disc.coefficients
     na = n + 1
-    pr = disc.problem
     # eq. (35): J_x~(N) = [dPhi/dx(N), 1, 0, ..., 0]
     JxN = np.zeros(na * k)
-    mode = K.FORWARD if disc._mode == K.FORWARD else K.CENTRAL
-    K.terminal_gradient(disc._fns[4], disc._fns[5], pr.final_weight, mode,
-                        disc._Xs[N].copy(), pr.params, JxN[:n])
+    JxN[:n] = disc.terminal_gradient(tr.x[N])
     JxN[n] = 1.0
 
     basic = {}
 
     def basic_jac(i):
         if i not in basic:
-            X, U = np.zeros((na, na)), np.zeros((na, m))
-            disc._point_jacobian(disc._Xs[i], u[i], disc.t[i], disc._Fs[i], disc._Fc[i], X, U)
-            basic[i] = (X, U)
+            basic[i] = disc.point_jacobian(tr.x[i], tr.u[i], disc.t[i], tr.f[i], tr.fc[i])
         return basic[i]
 
     G = np.empty((N, m))
@@ -80,7 +70,7 @@ def paper_gradient(disc, u) -> np.ndarray:
     if k == 1:
         return G
     # D is now d x~(N) / d x~(k-1). Start-up: forward sensitivities.
-    steps = [_rk4_step_jacobians(disc, l, u) for l in range(k - 1)]
+    steps = [_rk4_step_jacobians(disc, tr, l) for l in range(k - 1)]
     for j in range(k - 1):
         S = [np.zeros((na, m)) for _ in range(k)]     # S[r] = d x(r) / d u(j)
         S[j + 1] = steps[j][1]

@@ -171,7 +171,7 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
     if not beta_max >= 0:
         raise ValueError(f"beta_max must be >= 0, got {beta_max!r}")
     shape = (disc.N, disc.n_u)
-    w = disc._check_u(u0).ravel().copy()
+    w = disc.check_u(u0).ravel().copy()
     n_eval = 0
 
     def vg(wv, grad=True):
