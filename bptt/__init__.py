@@ -20,7 +20,8 @@ vehicle
 """
 from .adams import adams_bashforth_coefficients, adams_bashforth_fractions
 from .discrete import Discretization, NonFiniteError, Trajectory, discretize
-from .optimize import OptimizeResult, minimize
+from .optimize import minimize
+from .result import OptimizeResult
 from .problem import Problem
 
 __all__ = ["Problem", "discretize", "Discretization", "minimize", "OptimizeResult",

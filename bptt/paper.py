@@ -134,7 +134,7 @@ def run_case(setting: Setting, actuators, mu, task, delta_f=None, ref=None, u0=N
     kw.update(opt)
     res = minimize(disc, u0, **kw)
     wall = time.perf_counter() - t0
-    rec = record(res.x, res.u, disc.t, disc.problem.params, actuators)
+    rec = record(res.states, res.u, disc.t, disc.problem.params, actuators)
     _finite_check(rec, label or actuators)
     return rec, res, wall, disc
 
@@ -358,7 +358,7 @@ def adams_order_accuracy(orders=(1, 2, 3, 4), N_lq=50, N_pr=100):
             out["lq"]["unbounded"].append(k)
         d = discretize(pr, N_pr, order=k, jacobian="central")
         r = minimize(d, np.ones((N_pr, 1)), method="l-bfgs-b", max_iter=500)
-        x2 = float(r.x[-1, 1])
+        x2 = float(r.states[-1, 1])
         out["parallel_reactions"].setdefault("messages", {})[str(k)] = r.message
         out["parallel_reactions"].setdefault("penalty", {})[str(k)] = float(r.cost + x2)
         if np.isfinite(x2) and 0.0 <= x2 <= 1.0:

@@ -46,7 +46,7 @@ def _rel(J, Js):
 def _check_best_iterate(disc, res, hist_min=True):
     assert np.all(np.isfinite(res.u)) and np.isfinite(res.cost)
     assert disc.cost(res.u) == res.cost
-    np.testing.assert_array_equal(res.x, disc.simulate(res.u))
+    np.testing.assert_array_equal(res.states, disc.simulate(res.u))
     if hist_min:
         assert np.nanmin(res.history["cost"]) == res.cost
 
@@ -160,8 +160,8 @@ def test_parallel_reactions_optimum(parallel_reactions):
     N = 1000
     d = bptt.discretize(parallel_reactions, N, order=1)
     res = bptt.minimize(d, np.ones((N, 1)), max_iter=150)
-    assert abs(-res.x[-1, 1] - examples.PARALLEL_REACTIONS_J) <= 1e-3
-    assert abs(res.x[-1, 1] - 0.573545) <= 1e-3
+    assert abs(-res.states[-1, 1] - examples.PARALLEL_REACTIONS_J) <= 1e-3
+    assert abs(res.states[-1, 1] - 0.573545) <= 1e-3
     assert abs(res.u[0, 0] - examples.PARALLEL_REACTIONS_U0) <= 2e-2
     assert np.max(res.u) < 5.05                       # the penalised bound u <= 5 holds
     _check_best_iterate(d, res)
@@ -263,18 +263,18 @@ def test_nan_dynamics_for_large_u_does_not_raise(on_increase):
     with pytest.raises(bptt.NonFiniteError):
         d.cost(np.full((30, 1), 3.5))
     res = bptt.minimize(d, u0, eta0=10.0, on_increase=on_increase, max_iter=60)
-    assert isinstance(res.message, str) and res.message
     _check_best_iterate(d, res)
     assert np.max(res.u) <= 3.0
     if on_increase == "paper":
         # eq. (38) as written has no rule for a non-finite J: the run stops, keeping u0
-        assert not res.success and "non-finite" in res.message
+        assert res.status == "diverged" and not res.success and "non-finite" in res.message
         assert res.cost <= d.cost(u0)
     else:
         # x(1) is largest for the rate-maximising u = 2.75 (d/du (u + sqrt(3-u)) = 0), which
         # lies 0.25 from the NaN edge: the steps into u > 3 were rejected, not fatal
         assert not np.all(res.history["accepted"])
         np.testing.assert_allclose(res.u, 2.75, atol=1e-3)
+        assert res.success and res.status in ("converged", "max_iter")
 
 
 def test_nonfinite_cost_at_u0_raises():

@@ -1,0 +1,140 @@
+"""What every optimiser of the package returns and the bookkeeping they share.
+
+:class:`OptimizeResult` (one result object for every method, as scipy's and
+python-control's), the evaluation-counting :class:`Objective` on the flat
+decision vector ``w`` of eq. (37), the per-iteration :class:`Record` and a
+progress bar.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .discrete import Discretization, NonFiniteError
+
+__all__ = ["OptimizeResult", "STATUSES", "Objective", "Record", "make_result", "progress_bar"]
+
+#: how a run ended; ``success`` is True for the first three
+STATUSES = ("converged", "max_iter", "callback", "diverged", "no_progress")
+
+
+@dataclass
+class OptimizeResult:
+    """Outcome of :func:`minimize`.
+
+    ``u`` is the best iterate found and ``states`` its trajectory ``x(0..N)``;
+    ``status`` is one of :data:`STATUSES`:
+
+    - ``"converged"``: a stopping test held (``gtol``, ``ftol`` over ``window``,
+      an exactly zero gradient, or no decrease possible at working precision);
+    - ``"max_iter"``: the iteration budget was used up (the paper's fixed M);
+    - ``"callback"``: the callback asked to stop;
+    - ``"diverged"``: the cost became non-finite or exceeded ``1e8 |J0|``;
+    - ``"no_progress"``: no step decreased the cost although the gradient is not small.
+
+    ``success`` is True for the first three. ``history`` holds one entry per
+    iteration (index 0: the start): cost, grad_norm, eta, beta, time, accepted.
+    """
+    u: np.ndarray
+    states: np.ndarray
+    cost: float
+    success: bool
+    status: str
+    message: str
+    n_iter: int
+    n_eval: int
+    method: str
+    history: dict = field(repr=False)
+    eta0: float = float("nan")
+
+    def __post_init__(self):
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+
+    def __repr__(self):
+        return (f"OptimizeResult(method={self.method!r}, cost={self.cost:.10g}, "
+                f"n_iter={self.n_iter}, status={self.status!r}, message={self.message!r})")
+
+
+class Objective:
+    """``w -> J`` and ``w -> (J, dJ/dw)`` on the flat decision vector, counting evaluations."""
+
+    def __init__(self, disc: Discretization):
+        self.disc, self.n_eval = disc, 0
+        self.shape = (disc.N, disc.n_u)
+
+    def start(self, u0):
+        """``(w0, J0, g0)`` at the initial control, with a clear error if it is not finite."""
+        w = self.disc.check_u(u0).ravel().copy()
+        try:
+            J, g = self.value_and_gradient(w)
+        except NonFiniteError as exc:
+            raise NonFiniteError(f"u0 gives a non-finite cost or gradient: {exc}") from exc
+        return w, J, g
+
+    def cost(self, w):
+        self.n_eval += 1
+        return self.disc.cost(w.reshape(self.shape))
+
+    def value_and_gradient(self, w):
+        self.n_eval += 1
+        J, G = self.disc.value_and_gradient(w.reshape(self.shape))
+        if not np.all(np.isfinite(G)):
+            raise NonFiniteError("the gradient is not finite")
+        return J, G.ravel()
+
+
+class Record:
+    """Per-iteration history and the best iterate."""
+    keys = ("cost", "grad_norm", "eta", "beta", "time", "accepted")
+
+    def __init__(self, w, J, gn):
+        self.rows, self.t0 = [], time.perf_counter()
+        self.best_w, self.best_J, self.g0 = w.copy(), J, gn
+        self.add(J, gn, np.nan, np.nan, True)
+
+    def add(self, J, gn, eta, beta, accepted):
+        self.rows.append((J, gn, eta, beta, time.perf_counter() - self.t0, accepted))
+
+    def take(self, w, J):
+        if J < self.best_J:
+            self.best_w, self.best_J = w.copy(), J
+
+    def best_before(self, window):
+        """Best accepted cost up to ``window`` accepted iterations ago."""
+        costs = [r[0] for r in self.rows if r[5]]
+        return min(costs[:len(costs) - window]) if len(costs) > window else np.inf
+
+    def as_dict(self):
+        cols = list(zip(*self.rows))
+        return {k: np.array(c, dtype=bool if k == "accepted" else float)
+                for k, c in zip(self.keys, cols)}
+
+
+def make_result(disc, rec, status, message, it, n_eval, method, eta0=float("nan")):
+    u = rec.best_w.reshape(disc.N, disc.n_u).copy()
+    return OptimizeResult(u=u, states=disc.simulate(u), cost=float(rec.best_J),
+                          success=status in STATUSES[:3], status=status, message=message,
+                          n_iter=it, n_eval=n_eval, method=method, history=rec.as_dict(),
+                          eta0=float(eta0))
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def set_postfix(self, **kw):
+        pass
+
+    def close(self):
+        pass
+
+
+def progress_bar(progress, total, desc):
+    if not progress:
+        return _NoBar()
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc=desc, leave=True)
