@@ -59,6 +59,12 @@ sphinx:
     # copies to _build/html/_static/.  Do not use book/_static/: JB1 would
     # inject every .js file in it into every page.
     html_static_path: ["_widgets"]
+    # text/markdown cell outputs (display(Markdown(...)): the chapters' tables) are
+    # parsed as MyST, like the book's own pages: pipe tables become HTML tables and
+    # $...$ is math.  The default, "commonmark", has no tables (they came out as one
+    # paragraph of pipes); "gfm" has tables but no math.  A literal '|' inside a
+    # table cell must be written '\|' (JupyterLab's renderer reads it the same way).
+    nb_render_markdown_format: myst
     mathjax_path: mathjax/es5/tex-mml-chtml.js
     nb_ipywidgets_js:
       require.js: {}
