@@ -15,23 +15,31 @@ minimize(disc, u0, method="dai-yuan", step="supersab", ...) -> OptimizeResult
     Gradient descent, SuperSAB and nonlinear conjugate gradients, eqs. (21), (37)–(39).
 adams_bashforth_coefficients(k)
     The coefficients ``a_j^(k)`` of eq. (15), derived exactly.
-vehicle
-    The 10-DOF vehicle model of Sec. V.A (imported on first use).
+Trajectory, NonFiniteError, ParamLayout
+    One forward pass; the error for NaN/inf; named fields of a parameter array.
+
+Subpackages (imported on first use): ``bptt.vehicle`` (the 10-DOF vehicle of
+Sec. V.A), ``bptt.reproduce`` (the paper's Sec. V), ``bptt.examples``
+(benchmark problems with known optima); modules ``bptt.directions`` and
+``bptt.steps`` hold the optimiser's parts.
 """
 from .adams import adams_bashforth_coefficients, adams_bashforth_fractions
 from .discrete import Discretization, NonFiniteError, Trajectory, discretize
 from .optimize import minimize
 from .result import OptimizeResult
+from .layout import ParamLayout
 from .problem import Problem
 
 __all__ = ["Problem", "discretize", "Discretization", "minimize", "OptimizeResult",
-           "NonFiniteError", "Trajectory", "adams_bashforth_coefficients", "adams_bashforth_fractions"]
+           "NonFiniteError", "Trajectory", "ParamLayout", "adams_bashforth_coefficients",
+           "adams_bashforth_fractions"]
 __version__ = "0.1.0"
 
 
 def __getattr__(name):
     # heavy subpackages load lazily so that `import bptt` stays fast
-    if name in ("vehicle", "examples", "manoeuvres", "paper", "figures", "gradient"):
+    if name in ("vehicle", "reproduce", "examples", "gradient", "directions", "steps", "layout",
+                "ilqr", "lbfgsb"):
         import importlib
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'bptt' has no attribute {name!r}")

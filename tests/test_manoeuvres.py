@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 import bptt
-from bptt import manoeuvres as M
-from bptt import paper, vehicle
+from bptt import vehicle
+from bptt.reproduce import claims
+from bptt.reproduce import manoeuvres as M
 from bptt.vehicle import layout as L
 
 TF, TAU = 1.5, 0.003
@@ -109,7 +110,7 @@ def test_metrics_against_hand_computation():
            "beta": np.radians(2) * np.sin(t), "ay": 9.81 * 0.5 * np.cos(t),
            "phi": np.radians(-3) * t / 2, "dT": 1000 * np.ones_like(t), "delta_r": 0 * t}
     ref = {"t": t, "X": 20 * t, "Y": 0 * t}
-    m = paper.metrics(rec, ref)
+    m = claims.metrics(rec, ref)
     assert m["rms_ey_m"] == pytest.approx(0.1)
     assert m["peak_ey_m"] == pytest.approx(0.1)
     assert m["peak_ay_g"] == pytest.approx(0.5)
@@ -153,7 +154,7 @@ def test_corridor_contacts_merge_short_gaps(man):
     on[(t > 3.0) & (t < 3.5)] = -1.0     # lower bound
     on[(t > 4.5) & (t < 5.0)] = 1.0      # upper bound again, 2.5 s later
     rec = {"t": t, "X": X, "Y": man.Y_R(X) + man.Y_offset * on, "vY": 0 * t}
-    m = paper._corridor_metrics(rec, man)
+    m = claims.corridor_metrics(rec, man)
     assert m["corridor_contacts_raw"] == 4
     assert m["corridor_contacts"] == 3
     assert m["max_corridor_violation_m"] == pytest.approx(0.0, abs=1e-12)

@@ -10,6 +10,10 @@ outputs10(x, u, t, p), outputs7(x, u, t, p)
 VehicleParams, TyreMF52, TYRE_SET_A, TYRE_SET_B
     parameters with sources; ``VehicleParams().to_array(mu, actuators, delta_f, dt)``
     builds the flat parameter array ``p``.
+ground_velocity10(x, p)
+    inertial ``(dX/dt, dY/dt)`` of the 10-DOF model (for final conditions).
+params_end(p)
+    index just past the vehicle part of ``p``, where a problem may append its own block.
 initial_state(U0), initial_state7(U0), make_params(...), make_problem(...)
 simulate(delta_f, tf=6.0, dt=0.003, mu=1.0, U0=22.0, actuators="none", controls=None,
          params=None)
@@ -19,10 +23,10 @@ from . import layout
 from .common import delta_f_at, diff_transfer
 from .layout import (IDR, IDT, IOM_FL, IOM_FR, IOM_RL, IOM_RR, IP, IPHI, IPSI, IQ, IR, ITHETA,
                      IU, IV, IW, IX, IY, IZ, N_OUTPUTS, N_STATES, N_STATES_7, OUTPUT_NAMES,
-                     STATE_NAMES, STATE_NAMES_7, STATE_UNITS)
+                     STATE_NAMES, STATE_NAMES_7, STATE_UNITS, params_end)
 from .linear import axle_cornering_stiffness, steady_gains, understeer_gradient
 from .model7 import outputs7, rhs7
-from .model10 import outputs10, rhs10
+from .model10 import ground_velocity10, outputs10, rhs10
 from .params import (ACTUATOR_CONFIGS, TYRE_SET_A, TYRE_SET_B, TyreMF52, VehicleParams,
                      actuator_flags)
 from .sim import (delta_f_samples, initial_state, initial_state7, make_params, make_problem,
@@ -32,7 +36,7 @@ from .tyre import cornering_stiffness, mf52, tyre_forces
 CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
 
 __all__ = [
-    "rhs10", "rhs7", "outputs10", "outputs7", "VehicleParams", "TyreMF52", "TYRE_SET_A",
+    "rhs10", "rhs7", "outputs10", "outputs7", "ground_velocity10", "params_end", "VehicleParams", "TyreMF52", "TYRE_SET_A",
     "TYRE_SET_B", "ACTUATOR_CONFIGS", "actuator_flags", "initial_state", "initial_state7",
     "make_params", "make_problem", "simulate", "trajectory_outputs", "delta_f_samples",
     "tyre_forces", "mf52", "cornering_stiffness", "axle_cornering_stiffness",

@@ -1,8 +1,8 @@
 """Parameters of the public sedan (BMW E90 330i data) and of the Magic Formula tyre.
 
 Every number carries its source in the field's ``metadata["source"]``; numbers
-without a public source are marked *estimate*.  Source keys follow the project's
-parameter sheet ``/work/shared/vehicle/PARAMETERS.md``:
+without a public source are marked *estimate*.  Source keys (chapter 5 lists
+the sources in full):
 
 [CH]  Project Chrono, ``src/chrono_models/vehicle/bmw/`` (BMW E90, which cites
       SAE 2007-01-0818); [OL] outlap tyre file / [DG] DagorEngine (Pacejka 2006
@@ -96,7 +96,7 @@ class TyreMF52:
                 raise ValueError(f"tyre coefficient {n} must be finite, got {getattr(self, n)}")
 
     def to_array(self) -> np.ndarray:
-        return np.array([getattr(self, n) for n in L.TYRE_COEFFS], dtype=np.float64)
+        return L.TYRE.pack({}, source=self)
 
 
 #: Set A of the sheet (default): Pacejka 2006, Table A3.1.
@@ -315,55 +315,10 @@ class VehicleParams:
             dt = float(dt)
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be > 0, got {dt}")
-        p = np.zeros(L.P_DF0 + df.size)
-        p[L.P_MS] = self.m_s
-        p[L.P_MUF] = self.m_u_front
-        p[L.P_MUR] = self.m_u_rear
-        p[L.P_IXX] = self.Ixx
-        p[L.P_IYY] = self.Iyy
-        p[L.P_IZZ] = self.Izz_total
-        p[L.P_IXZ] = self.Ixz
-        p[L.P_A] = self.a_s
-        p[L.P_B] = self.b_s
-        p[L.P_TF] = self.track_front
-        p[L.P_TR] = self.track_rear
-        p[L.P_HS] = self.h_s
-        p[L.P_HU] = self.h_u
-        p[L.P_KF] = self.k_spring_front
-        p[L.P_KR] = self.k_spring_rear
-        p[L.P_CF] = self.c_damper_front
-        p[L.P_CR] = self.c_damper_rear
-        p[L.P_KARBF] = self.k_arb_front
-        p[L.P_KARBR] = self.k_arb_rear
-        p[L.P_IWF] = self.Iw_front
-        p[L.P_IWR] = self.Iw_rear
-        p[L.P_RW] = self.R_wheel
-        p[L.P_FRR] = self.f_roll
-        p[L.P_CDA] = self.CdA
-        p[L.P_RHO] = self.rho_air
-        p[L.P_G] = self.g
-        p[L.P_TDRIVE] = self.drive_torque
-        p[L.P_WRR] = self.omega_rr_eps
-        p[L.P_VEPS] = self.v_eps
-        p[L.P_FZEPS] = self.Fz_eps
-        p[L.P_KV] = self.speed_hold_gain
-        p[L.P_VSET] = self.speed_hold_target
-        p[L.P_TACT] = self.tau_actuator
-        p[L.P_ARS] = ars
-        p[L.P_DIFF] = diff
-        p[L.P_KDIFF] = k
-        p[L.P_SDR] = self.scale_delta_r
-        p[L.P_SDT] = self.scale_dT
-        p[L.P_OMEPS] = self.omega_gate_eps
-        p[L.P_TEPS] = self.dT_split_eps
-        p[L.P_MU] = mu
-        p[L.P_LKYF] = self.lambda_ky_front
-        p[L.P_LKYR] = self.lambda_ky_rear
-        p[L.P_MIRROR] = 1.0 if self.mirror_right_tyres else 0.0
-        p[L.P_TYRE:L.P_TYRE + L.N_TYRE] = self.tyre.to_array()
-        p[L.P_DRIVER] = 1.0 if str(actuators).lower().replace(" ", "") == "driver" else 0.0
-        p[L.P_SDF] = self.scale_delta_f
-        p[L.P_DF_N] = df.size
-        p[L.P_DF_DT] = dt
+        p = np.empty(L.P_DF0 + df.size)
+        L.VEHICLE.pack({"ars": ars, "diff": diff, "k_diff": k, "mu": mu,
+                        "tyre": self.tyre.to_array(),
+                        "driver": 1.0 if str(actuators).lower().replace(" ", "") == "driver" else 0.0,
+                        "n_delta_f": df.size, "dt_delta_f": dt}, source=self, out=p)
         p[L.P_DF0:] = df
         return p

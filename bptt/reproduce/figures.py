@@ -2,15 +2,18 @@
 
 A record holds at least ``t, X, Y, U, r, phi, beta, ay, delta_f, delta_r, dT``
 in SI units (angles in rad, ``dT`` in N m), as produced by
-:func:`bptt.paper.record`. The functions only draw; nothing is computed here
+:func:`bptt.reproduce.cases.record`. The functions only draw; nothing is computed here
 that the records do not hold.
 """
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
-__all__ = ["tracking_figure", "roll_figure", "comparison_figure", "convergence_figure"]
+__all__ = ["tracking_figure", "roll_figure", "comparison_figure", "convergence_figure",
+           "save_figures"]
 
 G = 9.81
 _DEG = 180.0 / np.pi
@@ -128,3 +131,41 @@ def convergence_figure(histories, J_ref=None, title="", ax=None):
     if title:
         ax.set_title(title)
     return fig
+
+
+def save_figures(out="results"):
+    """Draw Figs. 1–8 and the convergence plot from the stored records."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .cases import CASES
+    from .manoeuvres import DoubleLaneChange
+    from .runner import load
+    results, R = load(out)
+    man = DoubleLaneChange(**results["setting"]["manoeuvre"])
+    fig = tracking_figure([("ideal driver", R["fig1"])], R["reference"],
+                            title="Fig. 1: ideal driver, mu = 1")
+    fig.savefig(os.path.join(out, "fig1.png"), dpi=90)
+    for name in ("fig2", "fig3", "fig4", "fig5"):
+        fig_, act, *_ , desc = CASES[name]
+        steer = "delta_r" if "ARS" in act else "delta_f"
+        fig = tracking_figure([(act, R[name]), ("no control", R["passive_mu06"])],
+                                R["fig1_reached"], steer=steer, title=f"{fig_}: {desc}")
+        fig.savefig(os.path.join(out, f"{name}.png"), dpi=90)
+    Xc = np.linspace(0, 150, 600)
+    corridor = (Xc, man.Y_R(Xc) - man.Y_offset, man.Y_R(Xc) + man.Y_offset)
+    fig = roll_figure([("roll-minimising driver", R["fig6"]), ("tracking driver", R["fig1"])],
+                        corridor, R["reference"], title="Fig. 6: roll minimisation, mu = 1")
+    fig.savefig(os.path.join(out, "fig6.png"), dpi=90)
+    fig = roll_figure([("TVD", R["fig7"]), ("no control", R["passive_mu1"])], corridor,
+                        R["reference"], title="Fig. 7: roll minimisation with TVD, mu = 1")
+    fig.savefig(os.path.join(out, "fig7.png"), dpi=90)
+    fig = comparison_figure([("no control", R["passive_mu1"]), ("TVD", R["fig7"]),
+                               ("ideal driver", R["fig6"])],
+                              title="Fig. 8: passive, TVD and ideal driver (roll minimisation)")
+    fig.savefig(os.path.join(out, "fig8.png"), dpi=90)
+    fig = convergence_figure({k: v for k, v in R["convergence"].items()},
+                               title="Fig. 1 problem: convergence")
+    fig.savefig(os.path.join(out, "convergence.png"), dpi=90)
+    plt.close("all")

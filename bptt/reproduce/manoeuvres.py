@@ -5,19 +5,9 @@ costs, constraints and final conditions as numba callables with the package's
 signatures, and :func:`vehicle_problem` which assembles a
 :class:`bptt.Problem`. No optimiser code lives here.
 
-Parameter layout. The vehicle's parameter array (``bptt.vehicle.layout``)
-ends with the front-steer samples; the manoeuvre block is appended after
-them, so every callable finds it at ``P_DF0 + n_samples``:
-
-==========  ==========================================================
-``o+0..4``  K_x, K_y (eq. (40), 1/m^2 s), K_phi (eq. (43), 1/rad^2 s),
-            effort weights R_dr, R_dT (per unit control^2 per s)
-``o+5..8``  Y_max, X0, sigma, epsilon of the super-Gaussian (42)
-``o+9``     corridor half-width Y_offset of (44), m (0: no corridor)
-``o+10,11`` control bounds |u0| <= u0_max, |u1| <= u1_max (control units)
-``o+12,13`` number and spacing of the tracking-reference samples
-``o+14..``  X_R samples, then Y_R samples (linear interpolation in t)
-==========  ==========================================================
+Parameter layout. The vehicle's parameter array ends with its front-steer
+samples (``bptt.vehicle.params_end(p)``); the manoeuvre block :data:`BLOCK`
+is appended after them, declared once below (``BLOCK.table()`` prints it).
 """
 
 from __future__ import annotations
@@ -27,15 +17,32 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba import njit
 
-from .problem import Problem
-from .vehicle import layout as L
-from .vehicle.model10 import ground_velocity10
+from .. import vehicle
+from ..layout import ParamLayout
+from ..problem import Problem
+from ..vehicle import IPHI, IX, IY, ground_velocity10, params_end
 
 __all__ = ["DoubleLaneChange", "reference_Y", "tracking_cost", "roll_cost",
            "control_bounds", "corridor_and_bounds", "exit_conditions", "vehicle_problem",
-           "manoeuvre_block", "lateral_velocity"]
+           "manoeuvre_block", "lateral_velocity", "BLOCK"]
 
-_NM = 14  # fixed entries of the manoeuvre block
+#: the manoeuvre's block of the parameter array, after the vehicle's part
+BLOCK = ParamLayout("manoeuvre")
+M_KX = BLOCK.add("K_x", "weight of (X - X_R)^2, eq. (40), 1/(m^2 s)")
+M_KY = BLOCK.add("K_y", "weight of (Y - Y_R)^2, eq. (40), 1/(m^2 s)")
+M_KPHI = BLOCK.add("K_phi", "weight of phi^2, eq. (43), 1/(rad^2 s)")
+M_RU0 = BLOCK.add("R_u0", "effort weight of u[0]^2, 1/s")
+M_RU1 = BLOCK.add("R_u1", "effort weight of u[1]^2, 1/s")
+M_YMAX = BLOCK.add("Y_max", "amplitude of the super-Gaussian (42), m")
+M_X0 = BLOCK.add("X0", "centre of (42), m")
+M_SIGMA = BLOCK.add("sigma", "width of (42), m")
+M_EPS = BLOCK.add("epsilon", "exponent of (42)")
+M_YOFF = BLOCK.add("Y_offset", "corridor half-width of (44), m (0: no corridor)")
+M_U0MAX = BLOCK.add("u0_max", "bound |u[0]| <= u0_max, control units")
+M_U1MAX = BLOCK.add("u1_max", "bound |u[1]| <= u1_max, control units")
+M_NREF = BLOCK.add("n_ref", "number of tracking-reference samples")
+M_DTREF = BLOCK.add("dt_ref", "spacing of the reference samples, s")
+M_REF = BLOCK.size   # X_R samples, then Y_R samples (linear interpolation in t)
 
 
 @dataclass(frozen=True)
@@ -125,14 +132,8 @@ def manoeuvre_block(m: DoubleLaneChange, t_ref, X_ref, Y_ref) -> np.ndarray:
     if X_ref.shape != t_ref.shape or Y_ref.shape != t_ref.shape:
         raise ValueError(f"X_ref and Y_ref must have the shape of t_ref {t_ref.shape}, got "
                          f"{X_ref.shape} and {Y_ref.shape}")
-    head = [m.K_x, m.K_y, m.K_phi, m.R_u0, m.R_u1, m.Y_max, m.X0, m.sigma, m.epsilon,
-            m.Y_offset, m.u0_max, m.u1_max, t_ref.size, dt]
+    head = BLOCK.pack({"n_ref": t_ref.size, "dt_ref": dt}, source=m)
     return np.concatenate([head, X_ref, Y_ref])
-
-
-@njit(cache=True)
-def _offset(p):
-    return L.P_DF0 + int(p[L.P_DF_N])
 
 
 @njit(cache=True)
@@ -149,64 +150,64 @@ def _interp(p, start, n, dt, t):
 
 @njit(cache=True)
 def _reference_Y(X, p, o):
-    z = abs((X - p[o + 6]) / p[o + 7])
-    return p[o + 5] * np.exp(-z ** p[o + 8])
+    z = abs((X - p[o + M_X0]) / p[o + M_SIGMA])
+    return p[o + M_YMAX] * np.exp(-z ** p[o + M_EPS])
 
 
 @njit(cache=True)
 def reference_Y(X, p):
     """Super-Gaussian (42) at position ``X``, with the manoeuvre block of ``p``."""
-    return _reference_Y(X, p, _offset(p))
+    return _reference_Y(X, p, params_end(p))
 
 
 @njit(cache=True)
 def _effort(u, p, o):
-    return p[o + 3] * u[0] * u[0] + p[o + 4] * u[1] * u[1]
+    return p[o + M_RU0] * u[0] * u[0] + p[o + M_RU1] * u[1] * u[1]
 
 
 @njit(cache=True)
 def tracking_cost(x, u, t, p):
     """Tracking integrand (40), ``K_x (X - X_R)^2 + K_y (Y - Y_R)^2``, plus tiny effort."""
-    o = _offset(p)
-    n = int(p[o + 12])
-    dt = p[o + 13]
-    ex = x[L.IX] - _interp(p, o + _NM, n, dt, t)
-    ey = x[L.IY] - _interp(p, o + _NM + n, n, dt, t)
-    return p[o] * ex * ex + p[o + 1] * ey * ey + _effort(u, p, o)
+    o = params_end(p)
+    n = int(p[o + M_NREF])
+    dt = p[o + M_DTREF]
+    ex = x[IX] - _interp(p, o + M_REF, n, dt, t)
+    ey = x[IY] - _interp(p, o + M_REF + n, n, dt, t)
+    return p[o + M_KX] * ex * ex + p[o + M_KY] * ey * ey + _effort(u, p, o)
 
 
 @njit(cache=True)
 def roll_cost(x, u, t, p):
     """Roll integrand (43), ``K_phi phi^2``, plus tiny effort."""
-    o = _offset(p)
-    return p[o + 2] * x[L.IPHI] * x[L.IPHI] + _effort(u, p, o)
+    o = params_end(p)
+    return p[o + M_KPHI] * x[IPHI] * x[IPHI] + _effort(u, p, o)
 
 
 @njit(cache=True)
 def _bounds_into(g, j, u, p, o):
     # |u_k| <= u_k,max as g[j..j+3] <= 0
-    g[j] = u[0] - p[o + 10]
-    g[j + 1] = -u[0] - p[o + 10]
-    g[j + 2] = u[1] - p[o + 11]
-    g[j + 3] = -u[1] - p[o + 11]
+    g[j] = u[0] - p[o + M_U0MAX]
+    g[j + 1] = -u[0] - p[o + M_U0MAX]
+    g[j + 2] = u[1] - p[o + M_U1MAX]
+    g[j + 3] = -u[1] - p[o + M_U1MAX]
 
 
 @njit(cache=True)
 def control_bounds(x, u, t, p):
     """``|u_j| <= u_j,max`` as four inequalities ``g <= 0`` (eq. (4))."""
     g = np.empty(4)
-    _bounds_into(g, 0, u, p, _offset(p))
+    _bounds_into(g, 0, u, p, params_end(p))
     return g
 
 
 @njit(cache=True)
 def corridor_and_bounds(x, u, t, p):
     """Corridor (44) ``|Y - Y_R(X)| <= Y_offset`` and the control bounds: six ``g <= 0``."""
-    o = _offset(p)
+    o = params_end(p)
     g = np.empty(6)
-    yr = _reference_Y(x[L.IX], p, o)
-    g[0] = x[L.IY] - (yr + p[o + 9])
-    g[1] = (yr - p[o + 9]) - x[L.IY]
+    yr = _reference_Y(x[IX], p, o)
+    g[0] = x[IY] - (yr + p[o + M_YOFF])
+    g[1] = (yr - p[o + M_YOFF]) - x[IY]
     _bounds_into(g, 2, u, p, o)
     return g
 
@@ -224,7 +225,7 @@ def exit_conditions(x, p):
     ``Y(0) = 0`` for every start made by ``bptt.vehicle.initial_state``.
     """
     b = np.empty(2)
-    b[0] = x[L.IY]
+    b[0] = x[IY]
     b[1] = lateral_velocity(x, p)
     return b
 
@@ -241,11 +242,11 @@ def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: Dou
     """
     if task not in ("tracking", "roll"):
         raise ValueError(f'task must be "tracking" or "roll", got {task!r}')
-    vp = np.asarray(vehicle_params, float)
-    n_df = int(vp[L.P_DF_N])
-    if vp.size != L.P_DF0 + n_df:
+    vp = np.ascontiguousarray(vehicle_params, dtype=np.float64)
+    if vp.ndim != 1 or vp.size < vehicle.layout.P_DF0 or vp.size != params_end(vp):
         raise ValueError("vehicle_params must be a bare vehicle parameter array "
-                         f"(length {L.P_DF0 + n_df}), got length {vp.size}")
+                         "(bptt.vehicle.make_params / VehicleParams.to_array), got length "
+                         f"{vp.size}")
     if t_ref is None:
         t_ref = np.linspace(0.0, tf, int(round(tf / 1e-3)) + 1)
         X_ref, Y_ref = manoeuvre.reference(t_ref)
