@@ -39,7 +39,7 @@ def adams_bashforth_fractions(k: int) -> tuple[Fraction, ...]:
     >>> adams_bashforth_fractions(2)
     (Fraction(3, 2), Fraction(-1, 2))
     """
-    k = _check_order(k)
+    k = check_order(k)
     nodes = [Fraction(1 - j) for j in range(1, k + 1)]
     coeffs = []
     for j, sj in enumerate(nodes):
@@ -59,7 +59,7 @@ def adams_bashforth_coefficients(k: int) -> np.ndarray:
     return np.array([float(c) for c in adams_bashforth_fractions(k)])
 
 
-def _check_order(k) -> int:
+def check_order(k) -> int:
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
         raise TypeError(f"order must be an integer 1..{MAX_ORDER}, got {k!r}")
     k = int(k)
@@ -75,7 +75,7 @@ def extended_state(xs: np.ndarray, fs: np.ndarray, i: int, tau: float, k: int) -
     ``tau * sum_{l=q..k} a_l f(i - l + q - 1)`` that the Adams step will still
     need.  ``xs``/``fs`` are the stored states and slopes (rows = time
     steps); valid for ``i >= k - 1``. At the hand-over from the RK4 start-up
-    (``i = k - 1``) this is the mapping the pitfall list warns about.
+    (``i = k - 1``) the RK4 slopes enter these blocks (chapter 2 checks the mapping).
     """
     a = adams_bashforth_coefficients(k)
     n = xs.shape[1]

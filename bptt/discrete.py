@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as K
-from .adams import _check_order, adams_bashforth_coefficients
+from .adams import check_order, adams_bashforth_coefficients
 from .problem import Problem
 
 __all__ = ["Discretization", "Trajectory", "discretize", "NonFiniteError"]
@@ -75,7 +75,7 @@ class Discretization:
     def __init__(self, problem: Problem, N: int, order: int = 1, jacobian: str = "forward"):
         if not isinstance(problem, Problem):
             raise TypeError(f"problem must be a bptt.Problem, got {type(problem).__name__}")
-        self.order = _check_order(order)
+        self.order = check_order(order)
         if isinstance(N, bool) or not isinstance(N, (int, np.integer)):
             raise TypeError(f"N must be an integer, got {N!r}")
         if N < self.order:

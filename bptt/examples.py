@@ -22,7 +22,7 @@ __all__ = ["parallel_reactions", "PARALLEL_REACTIONS_J", "PARALLEL_REACTIONS_U0"
            "catalyst_mixing", "CATALYST_J", "linear_quadratic", "lq_discrete_optimum",
            "lq_continuous_optimum", "oscillator_chain"]
 
-#: optimum of -x2(1) with 0 <= u <= 5 (BENCHMARKS.md: published 0.57353–0.57354)
+#: optimum of -x2(1) with 0 <= u <= 5 (published values 0.57353–0.57354, see chapter 1)
 PARALLEL_REACTIONS_J = -0.573545
 #: optimal u(0) with the bound
 PARALLEL_REACTIONS_U0 = 0.743542

@@ -28,6 +28,7 @@ from numba import njit  # noqa: E402
 
 import bptt  # noqa: E402
 from bptt import examples  # noqa: E402
+from bptt.book import fd_gradient, max_rel  # noqa: E402,F401  (shared by the tests)
 
 # ---------------------------------------------------------------- nonlinear problem
 NL_X0 = np.array([1.0, 0.0, 0.2])
@@ -209,24 +210,6 @@ def reference_simulate(pr: bptt.Problem, N: int, order: int, u):
 def reference_cost(pr: bptt.Problem, N: int, order: int, u) -> float:
     X = reference_simulate(pr, N, order, u)
     return X[-1, -1] + penalised_terminal(pr, X[-1, :-1])
-
-
-def fd_gradient(fun, u, h=1e-6):
-    """Central differences of a scalar function of an array (independent reference)."""
-    u = np.array(u, dtype=float)
-    G = np.empty_like(u)
-    for idx in np.ndindex(u.shape):
-        up, um = u.copy(), u.copy()
-        up[idx] += h
-        um[idx] -= h
-        G[idx] = (fun(up) - fun(um)) / (up[idx] - um[idx])
-    return G
-
-
-def max_rel(a, b):
-    """max|a - b| / max|b|."""
-    a, b = np.asarray(a), np.asarray(b)
-    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
 
 
 # ---------------------------------------------------------------- LQ

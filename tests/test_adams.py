@@ -134,7 +134,7 @@ def test_extended_state_reproduces_simulate(nonlinear, k):
 
 @pytest.mark.parametrize("k", range(2, 7))
 def test_handover_blocks_hold_weighted_history(k, rng):
-    # block q of x~(k-1) is tau * sum_{l=q..k} a_l f(k - l + q - 2) (EQUATIONS.md, eq. (17))
+    # block q of x~(k-1) is tau * sum_{l=q..k} a_l f(k - l + q - 2) (eq. (17))
     n, tau = 2, 0.1
     xs = rng.standard_normal((k + 2, n))
     fs = rng.standard_normal((k + 2, n))

@@ -83,34 +83,35 @@ def verdict(ok, partly=False):
 
 def claims(results) -> list:
     """The claims of Sec. V.C checked against the measured numbers: list of dicts
-    with ``claim``, ``measured`` and ``verdict`` (holds / partly / does not)."""
+    with ``id`` ("1", "2a", ...), ``claim``, ``measured`` and ``verdict`` (holds /
+    partly / does not)."""
     c = results["cases"]
     f1, f2, f3, f4, f5 = (c[k] for k in ("fig1", "fig2", "fig3", "fig4", "fig5"))
     f6, f7, p06, p1 = c["fig6"], c["fig7"], c["passive_mu06"], c["passive_mu1"]
     rows = []
 
-    def add(claim, measured, verdict):
-        rows.append({"claim": claim, "measured": measured, "verdict": verdict})
+    def add(cid, claim, measured, verdict):
+        rows.append({"id": cid, "claim": claim, "measured": measured, "verdict": verdict})
 
     ok_track = f1["rms_ey_m"] < 0.25
     ok_ay = 0.85 <= f1["peak_ay_g"] <= 1.1
-    add("1. Fig. 1 (ideal driver, mu = 1): accurate tracking, |a_y| saturates at about 1 g",
+    add("1", "1. Fig. 1 (ideal driver, mu = 1): accurate tracking, |a_y| saturates at about 1 g",
         f"RMS lateral error {f1['rms_ey_m']:.3f} m (peak {f1['peak_ey_m']:.2f} m); "
         f"peak |a_y| {f1['peak_ay_g']:.2f} g", verdict(ok_track and ok_ay, ok_track or ok_ay))
     ok = f3["rms_ey_m"] < 0.5 * p06["rms_ey_m"]
-    add("2a. ARS (Fig. 3, mu = 0.6): quite accurate tracking despite the wet road",
+    add("2a", "2a. ARS (Fig. 3, mu = 0.6): quite accurate tracking despite the wet road",
         f"RMS error {f3['rms_ey_m']:.3f} m vs {p06['rms_ey_m']:.3f} m with no control",
         verdict(ok, f3["rms_ey_m"] < p06["rms_ey_m"]))
     worse = f4["rms_ey_m"] > f3["rms_ey_m"]
     beta_ratio = f4["peak_beta_deg"] / f3["peak_beta_deg"]
-    add("2b. TVD (Fig. 4): tracking somewhat worse than ARS; peak beta about 20 % higher",
+    add("2b", "2b. TVD (Fig. 4): tracking somewhat worse than ARS; peak beta about 20 % higher",
         f"RMS error {f4['rms_ey_m']:.3f} m (ARS {f3['rms_ey_m']:.3f} m); peak beta "
         f"{f4['peak_beta_deg']:.2f} deg vs {f3['peak_beta_deg']:.2f} deg (x{beta_ratio:.2f})",
         verdict(worse and 1.1 <= beta_ratio <= 1.35, worse or beta_ratio > 1.0))
     comparable = f2["rms_ey_m"] <= 1.3 * f3["rms_ey_m"]
     less_dr = f2["int_dr2_deg2s"] < f3["int_dr2_deg2s"]
     less_dT = f2["int_dT2_kNm2s"] < f4["int_dT2_kNm2s"]
-    add("2c. ARS+TVD (Fig. 2): tracking comparable to ARS, less control effort than either "
+    add("2c", "2c. ARS+TVD (Fig. 2): tracking comparable to ARS, less control effort than either "
         "actuator alone",
         f"RMS error {f2['rms_ey_m']:.3f} m (ARS {f3['rms_ey_m']:.3f} m); int dr^2 "
         f"{f2['int_dr2_deg2s']:.2f} vs {f3['int_dr2_deg2s']:.2f} deg^2 s (ARS); int dT^2 "
@@ -118,7 +119,7 @@ def claims(results) -> list:
         verdict(comparable and less_dr and less_dT, comparable and (less_dr or less_dT)))
     first_like = 0.7 <= f5["rms_ey_first_m"] / max(p06["rms_ey_first_m"], 1e-12) <= 1.3
     second_better = f5["rms_ey_second_m"] < 0.8 * p06["rms_ey_second_m"]
-    add("2d. ALSD (Fig. 5): cannot correct the understeer of the first part (error like the "
+    add("2d", "2d. ALSD (Fig. 5): cannot correct the understeer of the first part (error like the "
         "passive car); stabilises the second part",
         f"RMS error first part {f5['rms_ey_first_m']:.3f} m vs passive "
         f"{p06['rms_ey_first_m']:.3f} m; second part {f5['rms_ey_second_m']:.3f} m vs "
@@ -127,7 +128,7 @@ def claims(results) -> list:
     touches = f6["corridor_contacts"]
     red = f6["peak_ay_g"] < 0.85 * f1["peak_ay_g"] and f6["peak_roll_deg"] < 0.85 * f1["peak_roll_deg"]
     worse6 = f6["rms_ey_m"] > f1["rms_ey_m"]
-    add("3. Fig. 6 (roll minimisation, driver): touches the corridor at three points; large "
+    add("3", "3. Fig. 6 (roll minimisation, driver): touches the corridor at three points; large "
         "reduction of a_y and roll; worse tracking",
         f"{touches} contacts ({f6.get('corridor_contacts_raw', touches)} before merging "
         f"same-bound stretches < 0.25 s apart; max violation "
@@ -137,14 +138,14 @@ def claims(results) -> list:
         f"{f6['rms_ey_m']:.2f} m vs {f1['rms_ey_m']:.2f} m",
         verdict(touches == 3 and red and worse6, red and worse6))
     fell = (f7["peak_roll_deg"] < p1["peak_roll_deg"] and f7["peak_ay_g"] < p1["peak_ay_g"])
-    add("4. Fig. 7 (roll minimisation, TVD): understeer near the a_y peak, touches the inner "
+    add("4", "4. Fig. 7 (roll minimisation, TVD): understeer near the a_y peak, touches the inner "
         "bound; r, a_y and roll fall against the passive car; worse tracking",
         f"peak roll {f7['peak_roll_deg']:.2f} vs {p1['peak_roll_deg']:.2f} deg passive; peak a_y "
         f"{f7['peak_ay_g']:.2f} vs {p1['peak_ay_g']:.2f} g; {f7['corridor_contacts']} contact(s) "
         f"with the corridor; RMS error {f7['rms_ey_m']:.2f} vs {p1['rms_ey_m']:.2f} m passive",
         verdict(fell and f7["corridor_contacts"] >= 1 and f7["rms_ey_m"] > p1["rms_ey_m"], fell))
     order = p1["peak_roll_deg"] > f7["peak_roll_deg"] > f6["peak_roll_deg"]
-    add("5. Fig. 8: roll, a_y, r of passive car, TVD and ideal driver side by side (roll "
+    add("5", "5. Fig. 8: roll, a_y, r of passive car, TVD and ideal driver side by side (roll "
         "falls from passive to TVD to the roll-minimising driver)",
         f"peak roll {p1['peak_roll_deg']:.2f} / {f7['peak_roll_deg']:.2f} / "
         f"{f6['peak_roll_deg']:.2f} deg", verdict(order, f7["peak_roll_deg"] < p1["peak_roll_deg"]))
@@ -163,7 +164,7 @@ def claims(results) -> list:
     b_lo, b_hi = sorted([(fig1["beta_max"], cv["target_cost_dy_at_M"]),
                          (oth["beta_max"], oth["final_cost"])])
     faster_big_beta = b_hi[1] < b_lo[1]
-    add("6. Dai-Yuan CG needs about 10x fewer iterations than the plain gradient; beta_max "
+    add("6", "6. Dai-Yuan CG needs about 10x fewer iterations than the plain gradient; beta_max "
         "around 1.2 speeds convergence", txt,
         verdict(many and faster_big_beta, many or (ratio is not None and ratio >= 3)))
     ao = results["adams_order"]
@@ -172,7 +173,7 @@ def claims(results) -> list:
     mono_lq = all(b < a for a, b in zip(lq, lq[1:]))
     mono_pr = all(b < a for a, b in zip(pr, pr[1:]))
     unb = sorted(set(ao["lq"]["unbounded"]) | set(ao["parallel_reactions"]["unbounded"]))
-    add("7. Higher-order Adams methods give more accurate optima at the same step",
+    add("7", "7. Higher-order Adams methods give more accurate optima at the same step",
         "LQ at tau = {:.3g}: ".format(ao["lq"]["tau"]) + ", ".join(
             f"k={k}: {e:.2e}" for k, e in sorted(ao["lq"]["error"].items()))
         + "; parallel reactions at tau = {:.3g}: ".format(ao["parallel_reactions"]["tau"])

@@ -22,12 +22,13 @@ import time
 
 import numpy as np
 
+from ..book import best_constant_eta
 from ..discrete import discretize
 from ..optimize import minimize
 from .cases import CASES, N, TAU, TF, Setting, build, passive, record
 from .claims import convergence_summary, corridor_metrics, metrics
 
-__all__ = ["run_case", "run", "load", "adams_order_accuracy", "main"]
+__all__ = ["run_case", "run", "load", "adams_order_accuracy", "lq_benchmark", "main"]
 
 
 def _finite_check(rec, name):
@@ -137,7 +138,7 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     log(f"Convergence: gradient descent, constant eta, {gd_iterations} iterations")
     conv = {}
     u0 = np.zeros((N, 2))
-    eta_gd, eta_ok = _best_constant_eta(disc1, u0)
+    eta_gd, eta_ok = best_constant_eta(disc1, u0)
     if not eta_ok:
         log(f"warning: no constant rate tried gave a monotone start; using eta = {eta_gd:.3g}")
     t0 = time.perf_counter()
@@ -170,31 +171,11 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     return results
 
 
-def _best_constant_eta(disc, u0, trial_iter=15, max_trials=8):
-    """A good constant rate for plain gradient descent (21).
-
-    Starting from the parabolic estimate of ``minimize``'s automatic eta0: the
-    largest rate on a 2x ladder for which a short run decreases J monotonically.
-    Returns ``(eta, found)``; ``found`` is False if no tried rate was monotone.
-    """
-    eta = minimize(disc, u0, method="gd", max_iter=0).eta0
-
-    def monotone(e):
-        r = minimize(disc, u0, method="gd", step="constant", eta0=e, max_iter=trial_iter)
-        J = r.history["cost"]
-        return r.success and bool(np.all(np.diff(J) <= 0.0))
-
-    if monotone(eta):
-        for _ in range(max_trials):
-            if not monotone(2.0 * eta):
-                break
-            eta *= 2.0
-        return eta, True
-    for _ in range(max_trials):
-        eta *= 0.5
-        if monotone(eta):
-            return eta, True
-    return eta, False
+def lq_benchmark():
+    """The 2-state LQ problem of the Adams-order check (claim 7) and of chapter 7."""
+    from .. import examples as ex
+    return ex.linear_quadratic([[0.0, 1.0], [-1.0, 0.5]], [[0.0], [1.0]], np.diag([1.0, 0.5]),
+                               [[0.2]], np.diag([2.0, 1.0]), x0=[1.0, -0.5], tf=1.0)
 
 
 def adams_order_accuracy(orders=(1, 2, 3, 4), N_lq=50, N_pr=100):
@@ -206,8 +187,7 @@ def adams_order_accuracy(orders=(1, 2, 3, 4), N_lq=50, N_pr=100):
     L-BFGS-B with the exact gradient.
     """
     from .. import examples as ex
-    lq = ex.linear_quadratic([[0.0, 1.0], [-1.0, 0.5]], [[0.0], [1.0]], np.diag([1.0, 0.5]),
-                             [[0.2]], np.diag([2.0, 1.0]), x0=[1.0, -0.5], tf=1.0)
+    lq = lq_benchmark()
     J_lq = ex.lq_continuous_optimum(lq)
     pr = ex.parallel_reactions(weight=1e3)
     out = {"lq": {"tau": 1.0 / N_lq, "J_exact": J_lq, "error": {}, "unbounded": []},
