@@ -9,6 +9,16 @@ Storage convention: the augmented state of eq. (13) is kept split, the
 physical part ``Xs[i]`` (length ``n``) and the cost state ``C[i]`` of
 eq. (11). Nothing depends on the cost state, so its Jacobian column is
 identically zero and is never computed.
+
+Reliability: every array a user callable returns is checked for length at
+every call (one integer comparison; its dtype and layout are fixed when the
+Problem is built, :mod:`bptt.problem`), and a wrong length raises
+:class:`CallableOutputError`. ``forward`` and ``adjoint`` catch any
+exception of a step and return :func:`failed_at` of that step, so the caller
+can replay just that step in Python and say which callable failed, where
+(:meth:`bptt.problem.Problem.step_failure`). User callables get a private
+copy of ``p``, so a callable that writes into ``p`` cannot change the
+problem or later calls.
 """
 
 import numpy as np
@@ -20,12 +30,31 @@ from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VE
 # Jacobian modes, the ``jacobian=`` argument of ``discretize``.
 FORWARD, CENTRAL, ANALYTIC = 0, 1, 2
 _EPS = np.finfo(np.float64).eps
-_H_FORWARD = np.sqrt(_EPS)
-_H_CENTRAL = _EPS ** (1.0 / 3.0)
+H_FORWARD = np.sqrt(_EPS)
+H_CENTRAL = _EPS ** (1.0 / 3.0)
 
 _FNS = (VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN)  # phi, F0, g, h
 _TERM = (TERMINAL_FN, FINAL_FN)                        # Phi0, b
 _TENSOR3 = float64[:, :, ::1]
+
+#: status of ``forward``/``adjoint``: -1 success, ``i >= 0`` a non-finite value at step i,
+#: ``failed_at(i)`` an exception (or a wrong output length) at step i
+OK = -1
+
+
+class CallableOutputError(ValueError):
+    """A user callable returned an array of the wrong length inside a kernel."""
+
+
+@njit(int64(int64), cache=True)
+def failed_at(step):
+    """Status code of an exception at ``step`` (``step = N`` is the terminal cost)."""
+    return -2 - step
+
+
+def failure_step(status: int):
+    """The step encoded by ``failed_at``, or None if ``status`` is not such a code."""
+    return -2 - int(status) if status <= -2 else None
 
 
 @njit(inline="always")
@@ -34,10 +63,14 @@ def _running(F0, g, h, wg, wh, x, u, t, p):
     val = F0(x, u, t, p)
     if wh.size:
         hv = h(x, u, t, p)
+        if hv.size != wh.size:
+            raise CallableOutputError("equality returned an array of the wrong length")
         for k in range(hv.size):
             val += wh[k] * hv[k] * hv[k]
     if wg.size:
         gv = g(x, u, t, p)
+        if gv.size != wg.size:
+            raise CallableOutputError("inequality returned an array of the wrong length")
         for k in range(gv.size):
             if gv[k] >= 0.0:  # H+(g), eq. (10)
                 val += wg[k] * gv[k] * gv[k]
@@ -48,9 +81,18 @@ def _running(F0, g, h, wg, wh, x, u, t, p):
 def _slope(phi, F0, g, h, wg, wh, x, u, t, p, out):
     """Augmented slope f = [phi; F] of eq. (13); writes phi into ``out``, returns F."""
     d = phi(x, u, t, p)
+    if d.size != out.size:
+        raise CallableOutputError("dynamics returned an array of the wrong length")
     for r in range(out.size):
         out[r] = d[r]
     return _running(F0, g, h, wg, wh, x, u, t, p)
+
+
+@njit
+def _slope_at(phi, F0, g, h, wg, wh, x, u, t, p, out):
+    """``_slope`` as a real call: a ``try`` block in a kernel catches exceptions of
+    called functions, not of code inlined into it (numba 0.68)."""
+    return _slope(phi, F0, g, h, wg, wh, x, u, t, p, out)
 
 
 @njit(inline="always")
@@ -59,9 +101,22 @@ def _terminal(Phi0, b, wb, x, p):
     val = Phi0(x, p)
     if wb.size:
         bv = b(x, p)
+        if bv.size != wb.size:
+            raise CallableOutputError("final returned an array of the wrong length")
         for k in range(bv.size):
             val += wb[k] * bv[k] * bv[k]
     return val
+
+
+@njit(inline="always")
+def _jacobian(jac_fn, mode, x, u, t, p, nojac):
+    """The analytic ``[d phi/dx, d phi/du]`` at one point (``nojac`` unless ANALYTIC)."""
+    if mode != ANALYTIC:
+        return nojac
+    jac = jac_fn(x, u, t, p)
+    if jac.shape[0] != x.size or jac.shape[1] != x.size + u.size:
+        raise CallableOutputError("dynamics_jacobian returned an array of the wrong shape")
+    return jac
 
 
 @njit(inline="always")
@@ -107,14 +162,14 @@ def _column(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, j, jac, co
     v0 = v[jj]
     scale = max(1.0, abs(v0))
     if mode == FORWARD:
-        v[jj] = v0 + _H_FORWARD * scale
+        v[jj] = v0 + H_FORWARD * scale
         hh = v[jj] - v0
         fc = _slope(phi, F0, g, h, wg, wh, x, u, t, p, tmp)
         v[jj] = v0
         for r in range(n):
             col[r] = (tmp[r] - fb[r]) / hh
         return (fc - fcb) / hh
-    hc = _H_CENTRAL * scale
+    hc = H_CENTRAL * scale
     v[jj] = v0 + hc
     hp = v[jj] - v0
     if mode == CENTRAL:
@@ -146,7 +201,7 @@ def _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, lam, lamc, gx
     """
     n = x.size
     m = u.size
-    jac = jac_fn(x, u, t, p) if mode == ANALYTIC else nojac
+    jac = _jacobian(jac_fn, mode, x, u, t, p, nojac)
     for j in range(n + m):
         fcj = _column(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, j, jac,
                       col, tmp)
@@ -164,8 +219,9 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, Xs, C, Fs, Fc):
     """Forward pass: RK4 for steps ``0..k-2``, Adams–Bashforth eq. (15) after.
 
     Fills states ``Xs``, cost state ``C`` (eq. (11)) and slopes ``Fs, Fc``
-    (eq. (16)). Returns -1 on success, else the first step whose slope or
-    next state is not finite (the caller raises).
+    (eq. (16)). Returns -1 on success, the first step whose slope or next
+    state is not finite, or ``failed_at(i)`` if step ``i`` raised (the
+    caller raises).
     """
     N = U.shape[0]
     n = x0.size
@@ -173,15 +229,25 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, Xs, C, Fs, Fc):
     Z = np.empty((4, n))
     K = np.empty((4, n))
     Kc = np.empty(4)
+    p = p.copy()
+    uw = np.empty(U.shape[1])
     Xs[0] = x0
     C[0] = 0.0
     for i in range(N):
         t = i * tau
-        Fc[i] = _slope(phi, F0, g, h, wg, wh, Xs[i], U[i], t, p, Fs[i])
+        uw[:] = U[i]      # callables never see the caller's control array
+        try:
+            Fc[i] = _slope_at(phi, F0, g, h, wg, wh, Xs[i], uw, t, p, Fs[i])
+        except Exception:  # any exception: the caller replays step i
+            return failed_at(i)
         if not (_all_finite(Fs[i]) and np.isfinite(Fc[i])):
             return i
         if i < k - 1:
-            _rk4_stages(phi, F0, g, h, wg, wh, Xs[i], U[i], t, tau, p, Fs[i], Fc[i], Z, K, Kc)
+            try:
+                _rk4_stages(phi, F0, g, h, wg, wh, Xs[i], uw, t, tau, p, Fs[i], Fc[i], Z, K,
+                            Kc)
+            except Exception:
+                return failed_at(i)
             w = tau / 6.0
             for r in range(n):
                 Xs[i + 1, r] = Xs[i, r] + w * (K[0, r] + 2.0 * K[1, r] + 2.0 * K[2, r] + K[3, r])
@@ -204,7 +270,7 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, Xs, C, Fs, Fc):
 @njit(float64(*_TERM, VEC, VEC, VEC), cache=True)
 def terminal(Phi0, b, wb, x, p):
     """Penalised terminal cost Phi(x(N)), eq. (9)."""
-    return _terminal(Phi0, b, wb, x, p)
+    return _terminal(Phi0, b, wb, x, p.copy())
 
 
 @njit(float64(*_TERM, VEC, int64, VEC, VEC, VEC), cache=True)
@@ -213,21 +279,22 @@ def terminal_gradient(Phi0, b, wb, mode, x, p, out):
 
     Writes ``out`` and returns Phi(x): the first block of eq. (35).
     """
+    p = p.copy()
     base = _terminal(Phi0, b, wb, x, p)
     xw = x.copy()
     for j in range(x.size):
         v0 = xw[j]
         scale = max(1.0, abs(v0))
         if mode == FORWARD:
-            xw[j] = v0 + _H_FORWARD * scale
+            xw[j] = v0 + H_FORWARD * scale
             hp = xw[j] - v0
             fp = _terminal(Phi0, b, wb, xw, p)
             out[j] = (fp - base) / hp
         else:
-            xw[j] = v0 + _H_CENTRAL * scale
+            xw[j] = v0 + H_CENTRAL * scale
             hp = xw[j] - v0
             fp = _terminal(Phi0, b, wb, xw, p)
-            xw[j] = v0 - _H_CENTRAL * scale
+            xw[j] = v0 - H_CENTRAL * scale
             hm = v0 - xw[j]
             fm = _terminal(Phi0, b, wb, xw, p)
             out[j] = (fp - fm) / (hp + hm)
@@ -248,13 +315,18 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
     ``mu(l) = tau sum_i a_{i-l+1} lam(i+1)``; the cost state's adjoint is 1
     throughout. Start-up steps are differentiated through all four RK4
     stages. Writes ``G`` (N x m) and the state adjoints ``Lam`` (N+1 x n);
-    returns -1, or the step at which a non-finite adjoint appeared.
+    returns -1, the step at which a non-finite adjoint appeared, or
+    ``failed_at(l)`` if step ``l`` raised (``l = N``: the terminal cost).
     """
     N, m = U.shape
     n = Xs.shape[1]
     k = a.size
+    p = p.copy()
     tmode = FORWARD if mode == FORWARD else CENTRAL
-    terminal_gradient(Phi0, b, wb, tmode, Xs[N], p, Lam[N])
+    try:
+        terminal_gradient(Phi0, b, wb, tmode, Xs[N], p, Lam[N])
+    except Exception:
+        return failed_at(N)
     xw = np.empty(n)
     uw = np.empty(m)
     col = np.empty(n)
@@ -283,40 +355,43 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
         gu[:] = 0.0
         xw[:] = Xs[l]
         uw[:] = U[l]
-        if l >= k - 1:
-            _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, Fs[l], Fc[l], mu, muc,
-                 gx, gu, col, tmp, nojac)
-            for r in range(n):
-                Lam[l, r] = Lam[l + 1, r] + gx[r]
-        else:
-            # RK4 step l (eq. (15) start-up): reverse through stages 4..1.
-            _rk4_stages(phi, F0, g, h, wg, wh, xw, uw, t, tau, p, Fs[l], Fc[l], Z, K, Kc)
-            lamn = Lam[l + 1]
-            for r in range(n):
-                kb[3, r] = w6 * lamn[r]
-            kbc[3] = w6
-            for s in range(3, 0, -1):
-                ts = t + (0.5 * tau if s < 3 else tau)
-                zb[:] = 0.0
-                xw[:] = Z[s]
-                _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, ts, p, K[s], Kc[s],
-                     kb[s], kbc[s], zb, gu, col, tmp, nojac)
+        try:
+            if l >= k - 1:
+                _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, Fs[l], Fc[l], mu, muc,
+                     gx, gu, col, tmp, nojac)
                 for r in range(n):
-                    gx[r] += zb[r]
-                cs = tau if s == 3 else 0.5 * tau   # z_{s+1} = x + cs * k_s
-                wl = w3 if s > 1 else w6
+                    Lam[l, r] = Lam[l + 1, r] + gx[r]
+            else:
+                # RK4 step l (eq. (15) start-up): reverse through stages 4..1.
+                _rk4_stages(phi, F0, g, h, wg, wh, xw, uw, t, tau, p, Fs[l], Fc[l], Z, K, Kc)
+                lamn = Lam[l + 1]
                 for r in range(n):
-                    kb[s - 1, r] = wl * lamn[r] + cs * zb[r]
-                kbc[s - 1] = wl
-            # stage 1 sits at x(l): merge it with the Adams-history adjoint mu(l)
-            for r in range(n):
-                kb[0, r] += mu[r]
-            kbc[0] += muc
-            xw[:] = Xs[l]
-            _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, Fs[l], Fc[l], kb[0],
-                 kbc[0], gx, gu, col, tmp, nojac)
-            for r in range(n):
-                Lam[l, r] = lamn[r] + gx[r]
+                    kb[3, r] = w6 * lamn[r]
+                kbc[3] = w6
+                for s in range(3, 0, -1):
+                    ts = t + (0.5 * tau if s < 3 else tau)
+                    zb[:] = 0.0
+                    xw[:] = Z[s]
+                    _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, ts, p, K[s], Kc[s],
+                         kb[s], kbc[s], zb, gu, col, tmp, nojac)
+                    for r in range(n):
+                        gx[r] += zb[r]
+                    cs = tau if s == 3 else 0.5 * tau   # z_{s+1} = x + cs * k_s
+                    wl = w3 if s > 1 else w6
+                    for r in range(n):
+                        kb[s - 1, r] = wl * lamn[r] + cs * zb[r]
+                    kbc[s - 1] = wl
+                # stage 1 sits at x(l): merge it with the Adams-history adjoint mu(l)
+                for r in range(n):
+                    kb[0, r] += mu[r]
+                kbc[0] += muc
+                xw[:] = Xs[l]
+                _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, Fs[l], Fc[l], kb[0],
+                     kbc[0], gx, gu, col, tmp, nojac)
+                for r in range(n):
+                    Lam[l, r] = lamn[r] + gx[r]
+        except Exception:  # the caller replays step l (only real calls in the block)
+            return failed_at(l)
         for j in range(m):
             G[l, j] = gu[j]
         if not (_all_finite(Lam[l]) and _all_finite(gu)):
@@ -338,9 +413,10 @@ def point_jacobian(phi, F0, g, h, jac_fn, wg, wh, p, mode, x, u, t, fb, fcb, JX,
     m = u.size
     xw = x.copy()
     uw = u.copy()
+    p = p.copy()
     col = np.empty(n)
     tmp = np.empty(n)
-    jac = jac_fn(xw, uw, t, p) if mode == ANALYTIC else np.empty((0, 0))
+    jac = _jacobian(jac_fn, mode, xw, uw, t, p, np.empty((0, 0)))
     for j in range(n + m):
         fcj = _column(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, fb, fcb, j, jac,
                       col, tmp)
@@ -357,5 +433,5 @@ def point_jacobian(phi, F0, g, h, jac_fn, wg, wh, p, mode, x, u, t, fb, fcb, JX,
       cache=True)
 def rk4_stages(phi, F0, g, h, wg, wh, p, x, u, t, tau, f1, fc1, Z, K, Kc):
     """Stage points and slopes of one start-up RK4 step (for the teaching recursion)."""
-    _rk4_stages(phi, F0, g, h, wg, wh, x, u, t, tau, p, f1, fc1, Z, K, Kc)
+    _rk4_stages(phi, F0, g, h, wg, wh, x, u, t, tau, p.copy(), f1, fc1, Z, K, Kc)
     return 0

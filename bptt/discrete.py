@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _checks
 from . import _kernels as K
 from .adams import check_order, adams_bashforth_coefficients
 from .problem import Problem
@@ -88,6 +89,7 @@ class Discretization:
         self.N = int(N)
         self.jacobian = jacobian
         self._mode = _JACOBIANS[jacobian]
+        _checks.check_memory(self.N, problem.n_x, problem.n_u)
         self.tau = problem.tf / self.N
         self.t = np.arange(self.N + 1) * self.tau
         self.coefficients = adams_bashforth_coefficients(self.order)
@@ -130,7 +132,12 @@ class Discretization:
             raise NonFiniteError(
                 f"the state or its derivative became non-finite at step {status} "
                 f"(t = {status * self.tau:.6g}): dynamics or running cost returned NaN/inf")
-        J = c[N] + K.terminal(self._fns[4], self._fns[5], pr.final_weight, x[N], pr.params)
+        if status != K.OK:
+            raise _checks.step_failure(self, "forward", K.failure_step(status), x, u)
+        try:
+            J = c[N] + K.terminal(self._fns[4], self._fns[5], pr.final_weight, x[N], pr.params)
+        except Exception as exc:
+            raise _checks.step_failure(self, "terminal", N, x, u) from exc
         if not np.isfinite(J):
             raise NonFiniteError(f"the cost is not finite: J = {J}")
         return Trajectory(u=u, x=x, c=c, f=f, fc=fc, cost=float(J))
@@ -164,6 +171,8 @@ class Discretization:
         if status >= 0:
             raise NonFiniteError(f"the adjoint became non-finite at step {status} "
                                  f"(t = {status * self.tau:.6g})")
+        if status != K.OK:
+            raise _checks.step_failure(self, "adjoint", K.failure_step(status), tr.x, tr.u)
         return G, lam
 
     def value_and_gradient(self, u):
@@ -206,9 +215,12 @@ class Discretization:
         JX, JU = np.empty((n, n)), np.empty((n, m))
         JcX, JcU = np.empty((1, n)), np.empty((1, m))
         phi, F0, g, h, wg, wh = self._args()
-        K.point_jacobian(phi, F0, g, h, self._fns[6], wg, wh, self.problem.params, self._mode, np.ascontiguousarray(x, dtype=np.float64),
-                         np.ascontiguousarray(u, dtype=np.float64), float(t),
-                         np.ascontiguousarray(f, dtype=np.float64), float(fc), JX, JU, JcX, JcU)
+        try:
+            K.point_jacobian(phi, F0, g, h, self._fns[6], wg, wh, self.problem.params, self._mode, np.ascontiguousarray(x, dtype=np.float64),
+                             np.ascontiguousarray(u, dtype=np.float64), float(t),
+                             np.ascontiguousarray(f, dtype=np.float64), float(fc), JX, JU, JcX, JcU)
+        except Exception as exc:
+            raise _checks.point_failure(self, "point_jacobian", x, u, float(t), exc) from exc
         X, U = np.zeros((n + 1, n + 1)), np.empty((n + 1, m))
         X[:n, :n], X[n, :n] = JX, JcX[0]
         U[:n], U[n] = JU, JcU[0]
@@ -232,8 +244,12 @@ class Discretization:
         RK4 start-up step ``i`` of trajectory ``tr`` (bitwise those of the forward pass)."""
         n = self.n_x
         Z, Ks, Kc = np.empty((4, n)), np.empty((4, n)), np.empty(4)
-        K.rk4_stages(*self._args(), self.problem.params, tr.x[i].copy(), tr.u[i].copy(),
-                     float(self.t[i]), self.tau, tr.f[i].copy(), float(tr.fc[i]), Z, Ks, Kc)
+        try:
+            K.rk4_stages(*self._args(), self.problem.params, tr.x[i].copy(), tr.u[i].copy(),
+                         float(self.t[i]), self.tau, tr.f[i].copy(), float(tr.fc[i]), Z, Ks, Kc)
+        except Exception as exc:
+            raise _checks.point_failure(self, "rk4_stages", tr.x[i], tr.u[i], float(self.t[i]),
+                                        exc, differentiate=False, stages=True) from exc
         return Z, Ks, Kc
 
     def terminal_gradient(self, x) -> np.ndarray:
@@ -241,8 +257,11 @@ class Discretization:
         pr = self.problem
         out = np.empty(self.n_x)
         mode = K.FORWARD if self._mode == K.FORWARD else K.CENTRAL
-        K.terminal_gradient(self._fns[4], self._fns[5], pr.final_weight, mode,
-                            np.ascontiguousarray(x, dtype=np.float64).copy(), pr.params, out)
+        try:
+            K.terminal_gradient(self._fns[4], self._fns[5], pr.final_weight, mode,
+                                np.ascontiguousarray(x, dtype=np.float64).copy(), pr.params, out)
+        except Exception as exc:
+            raise _checks.point_failure(self, "terminal_gradient", x, None, pr.tf, exc) from exc
         return out
 
     def __repr__(self):

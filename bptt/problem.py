@@ -17,6 +17,7 @@ import numbers
 
 import numpy as np
 
+from . import _checks
 from . import _signatures as sig
 
 __all__ = ["Problem"]
@@ -89,9 +90,14 @@ class Problem:
     dynamics_jacobian : numba function ``(x, u, t, p) -> array (n_x, n_x + n_u)``, optional
         Analytic ``[d phi/dx, d phi/du]`` for ``discretize(..., jacobian="analytic")``.
 
-    All callables must be ``@numba.njit`` functions taking and returning
-    float64 arrays; each is called once here on ``(x0, 0, 0, p)`` to check
-    that it returns finite values of the right length.
+    All callables must be ``@numba.njit`` functions taking C-contiguous
+    float64 arrays (and ``t`` a float64) and returning a float64 or a fresh
+    C-contiguous float64 array. They are checked here (:mod:`bptt._checks`):
+    their numba return types, then a probe run at ``x0``, ``u = 0`` and
+    ``t = 0, tf/2, tf`` with bounds checking, which must give finite values at
+    ``t = 0``, the same output lengths everywhere, no out-of-range index and
+    no write into ``x``, ``u`` or ``p``. The kernels check every output length
+    at every call and give the callables a private copy of ``p``.
     """
 
     def __init__(self, dynamics, x0, tf, n_u, running_cost=None, terminal_cost=None,
@@ -131,43 +137,15 @@ class Problem:
         self.final = _check_jitted(final, "final")
         self.dynamics_jacobian = _check_jitted(dynamics_jacobian, "dynamics_jacobian")
 
-        u = np.zeros(self.n_u)
-        p = self.params
-        self._probe_vector(self.dynamics, "dynamics", self.n_x, self.x0, u, 0.0, p)
-        self.n_g = self._probe_vector(self.inequality, "inequality", None, self.x0, u, 0.0, p)
-        self.n_h = self._probe_vector(self.equality, "equality", None, self.x0, u, 0.0, p)
-        self.n_b = self._probe_vector(self.final, "final", None, self.x0, p)
-        for fn, name, args in ((self.running_cost, "running_cost", (self.x0, u, 0.0, p)),
-                               (self.terminal_cost, "terminal_cost", (self.x0, p))):
+        for name in _checks.ROLES:
+            fn = getattr(self, name)
             if fn is not None:
-                val = fn(*args)
-                if not isinstance(val, numbers.Real):
-                    raise TypeError(f"{name} must return a float, got {type(val).__name__}")
-                if not np.isfinite(val):
-                    raise FloatingPointError(f"{name} returned {val} at x0")
-        if self.dynamics_jacobian is not None:
-            jac = np.asarray(self.dynamics_jacobian(self.x0, u, 0.0, p))
-            want = (self.n_x, self.n_x + self.n_u)
-            if jac.shape != want:
-                raise ValueError(f"dynamics_jacobian must return shape {want}, got {jac.shape}")
+                _checks.check_signature(fn, name)
+        self.n_g, self.n_h, self.n_b = _checks.probe(self)
 
         self.inequality_weight = _weights(inequality_weight, self.n_g, "inequality_weight")
         self.equality_weight = _weights(equality_weight, self.n_h, "equality_weight")
         self.final_weight = _weights(final_weight, self.n_b, "final_weight")
-
-    @staticmethod
-    def _probe_vector(fn, name, expected, *args):
-        if fn is None:
-            return 0
-        out = fn(*args)
-        if not isinstance(out, np.ndarray) or out.ndim != 1:
-            raise TypeError(f"{name} must return a 1-D float64 array, got {type(out).__name__}")
-        if expected is not None and out.shape[0] != expected:
-            raise ValueError(f"{name} must return an array of length {expected} "
-                             f"(len(x0)), got length {out.shape[0]}")
-        if not np.all(np.isfinite(out)):
-            raise FloatingPointError(f"{name} returned non-finite values at x0: {out}")
-        return out.shape[0]
 
     def functions(self):
         """The seven callables in kernel order, with package defaults for absent ones."""

@@ -1,0 +1,499 @@
+"""Checks of the user callables: types when a Problem is built, a probe run, and a replay.
+
+The kernels (:mod:`bptt._kernels`) trust the callables for everything but the
+length of what they return, so :class:`bptt.Problem` checks the rest once:
+
+1. *Types* (:func:`check_signature`): each callable is compiled for the
+   kernel's argument types and its numba return type must be exactly the one
+   the kernel reads (``float64`` or a C-contiguous ``float64`` array). A
+   non-contiguous view (``M[:, 0]``), a float32/int64 array, ``return 0``,
+   an explicit ``float64[:]`` signature or a wrong number of arguments ends
+   here, in one sentence naming the callable and the expected signature.
+2. *Probe* (:func:`probe`): each callable runs at ``x0, u = 0`` and
+   ``t = 0, tf/2, tf`` on copies of its arguments, compiled once more with
+   ``boundscheck=True``; a changed copy (a write into ``x``, ``u`` or ``p``)
+   or an out-of-range index is an error naming the argument and the index.
+   Reads past the end made inside functions the callable calls (which the
+   bounds check does not reach) are found by running it on arguments placed
+   inside larger buffers and changing only the padding.
+3. *Replay* (:func:`step_failure`): when a kernel reports an exception at a
+   step, that step is evaluated again in Python, callable by callable, in the
+   kernel's order and at its points (RK4 stages, finite-difference points),
+   and the first failure is raised with the callable, the step and the time.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import types as pytypes
+import weakref
+
+import numpy as np
+from numba import njit, types
+from numba.core import errors as nb_errors
+
+from . import _kernels as K
+from . import _signatures as sig
+
+VEC4 = (sig.VEC, sig.VEC, sig.float64, sig.VEC)
+VEC2 = (sig.VEC, sig.VEC)
+
+#: name -> (argument types, return type, signature text); text names the symbols of eqs. (1)-(5)
+ROLES = {
+    "dynamics": (VEC4, sig.VEC, "phi(x, u, t, p) -> float64[::1] of length n_x"),
+    "running_cost": (VEC4, sig.float64, "F0(x, u, t, p) -> float64"),
+    "inequality": (VEC4, sig.VEC, "g(x, u, t, p) -> float64[::1]"),
+    "equality": (VEC4, sig.VEC, "h(x, u, t, p) -> float64[::1]"),
+    "terminal_cost": (VEC2, sig.float64, "Phi0(x, p) -> float64"),
+    "final": (VEC2, sig.VEC, "b(x, p) -> float64[::1]"),
+    "dynamics_jacobian": (VEC4, sig.MAT, "J(x, u, t, p) -> float64[:, ::1] of shape "
+                                         "(n_x, n_x + n_u)"),
+}
+_ARGS_TEXT = "x, u, p C-contiguous float64 arrays and t a float64"
+
+#: padding around each argument in the probe (entries on each side)
+PAD = 32
+#: longest extension of an argument tried to locate an index the bounds check tripped on
+MAX_EXTENSION = 1 << 20
+#: the ``jacobian=`` names of ``discretize`` and the kernels' modes
+_MODES = {"forward": K.FORWARD, "central": K.CENTRAL, "analytic": K.ANALYTIC}
+
+
+# ---------------------------------------------------------------- 1. types
+def _expected(name):
+    return f"{name} must be a numba function {ROLES[name][2]} ({_ARGS_TEXT})"
+
+
+def _first_line(exc):
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    lines = [ln for ln in lines if not ln.startswith("Failed in nopython mode")]
+    return lines[0] if lines else type(exc).__name__
+
+
+def _return_hint(rt, want):
+    if isinstance(rt, (types.Integer, types.IntegerLiteral, types.Boolean,
+                       types.BooleanLiteral)):
+        return " (return a float, e.g. 0.0 rather than 0)"
+    if isinstance(rt, types.Array):
+        if rt.dtype != types.float64:
+            return f" (an array of {rt.dtype}: create it with dtype=np.float64)"
+        if rt.ndim != getattr(want, "ndim", -1):
+            return f" (a {rt.ndim}-D array)"
+        if rt.mutable is False:
+            return " (a read-only array, e.g. a global constant: return a copy)"
+        if rt.layout != "C":
+            return (" (a non-contiguous view such as M[:, 0]: return a fresh array, "
+                    "e.g. np.ascontiguousarray(M[:, 0]))")
+    return ""
+
+
+def check_signature(fn, name):
+    """Compile ``fn`` for its kernel argument types; raise TypeError unless it returns
+    exactly what the kernel reads. Returns nothing."""
+    argtypes, want, _ = ROLES[name]
+    try:
+        params = list(inspect.signature(fn.py_func).parameters.values())
+    except (TypeError, ValueError):
+        params = None
+    if params is not None and not any(p.kind == p.VAR_POSITIONAL for p in params):
+        if len(params) != len(argtypes):
+            names = ", ".join(p.name for p in params)
+            raise TypeError(f"{_expected(name)}, but it takes {len(params)} argument"
+                            f"{'' if len(params) == 1 else 's'} ({names})")
+    if argtypes not in fn.overloads:
+        try:
+            fn.compile(argtypes)
+        except RuntimeError as exc:
+            if "compilation disabled" not in str(exc):
+                raise
+            sigs = ", ".join(str(s) for s in fn.nopython_signatures)
+            raise TypeError(
+                f"{_expected(name)}, but its explicit signature [{sigs}] does not take "
+                "them: write float64[::1] instead of float64[:] or drop the signature"
+            ) from None
+        except nb_errors.NumbaError as exc:
+            raise TypeError(f"{_expected(name)}; numba cannot compile it for these "
+                            f"argument types: {_first_line(exc)}") from exc
+    rt = fn.overloads[argtypes].signature.return_type
+    if rt != want:
+        raise TypeError(f"{_expected(name)}, but it returns {rt}{_return_hint(rt, want)}")
+
+
+# ---------------------------------------------------------------- 2. probe
+_BOUNDS_CHECKED = weakref.WeakKeyDictionary()
+
+
+def bounds_checked(fn):
+    """``fn`` compiled again with ``boundscheck=True`` (memoised; cached on disk when
+    ``fn`` is). The copy has its own name so its cache entry never replaces ``fn``'s."""
+    try:
+        return _BOUNDS_CHECKED[fn]
+    except (KeyError, TypeError):
+        pass
+    py = fn.py_func
+    copy = pytypes.FunctionType(py.__code__, py.__globals__, py.__name__, py.__defaults__,
+                                py.__closure__)
+    copy.__qualname__ = py.__qualname__ + "__bptt_boundscheck"
+    copy.__module__ = py.__module__
+    copy.__kwdefaults__ = py.__kwdefaults__
+    opts = dict(fn.targetoptions, boundscheck=True)
+    opts.pop("nopython", None)
+    cached = type(getattr(fn, "_cache", None)).__name__ not in ("NullCache", "NoneType")
+    try:
+        checked = njit(cache=cached, **opts)(copy)
+    except Exception:   # no cache locator (e.g. exec'd source): compile without cache
+        checked = njit(**opts)(copy)
+    try:
+        _BOUNDS_CHECKED[fn] = checked
+    except TypeError:
+        pass
+    return checked
+
+
+def _outcome(fn, args):
+    """Result of ``fn(*args)`` in a comparable form: ('ok', value) or ('raised', exc)."""
+    try:
+        out = fn(*args)
+    except Exception as exc:   # noqa: BLE001 - any exception is an outcome
+        return ("raised", exc)
+    return ("ok", np.array(out, copy=True) if isinstance(out, np.ndarray) else out)
+
+
+def _same(a, b):
+    if a[0] != b[0]:
+        return False
+    if a[0] == "raised":
+        return type(a[1]) is type(b[1]) and str(a[1]) == str(b[1])
+    va, vb = a[1], b[1]
+    if isinstance(va, np.ndarray) or isinstance(vb, np.ndarray):
+        return (isinstance(va, np.ndarray) and isinstance(vb, np.ndarray)
+                and va.shape == vb.shape and np.array_equal(va, vb, equal_nan=True))
+    return va == vb or (va != va and vb != vb)
+
+
+def _padded(arr, value, mark=None):
+    """``arr`` as a C-contiguous view into a buffer padded with ``value`` on both sides;
+    ``mark = (position, other)`` sets one padding entry (position < 0: before the start)."""
+    buf = np.full(arr.size + 2 * PAD, value)
+    buf[PAD:PAD + arr.size] = arr
+    if mark is not None:
+        pos, other = mark
+        buf[PAD + arr.size + pos if pos >= 0 else PAD + pos] = other
+    return buf, buf[PAD:PAD + arr.size]
+
+
+class Probe:
+    """Runs the callables of one problem at its probe points (see the module docstring)."""
+
+    def __init__(self, n_x, n_u, n_p, tf):
+        self.sizes = {"x": ("n_x = len(x0)", n_x), "u": ("n_u", n_u), "p": ("len(params)", n_p)}
+        self.tf = tf
+
+    def _where(self, t):
+        return f"at the probe point x = x0, u = 0, t = {t:g}"
+
+    def run(self, fn, name, args, t):
+        """Call ``fn`` (and its bounds-checked copy) at ``args``; return its output.
+
+        Raises IndexError for an out-of-range index, ValueError for a write into an
+        argument; an exception of ``fn`` itself is returned as ('raised', exc)."""
+        names = ("x", "u", "t", "p") if len(args) == 4 else ("x", "p")
+        arrays = [i for i, a in enumerate(args) if isinstance(a, np.ndarray)]
+        copies = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+        res = _outcome(bounds_checked(fn), copies)
+        if res[0] == "raised" and isinstance(res[1], IndexError):
+            raise IndexError(self._index_message(fn, name, args, names, arrays, t)) from res[1]
+        for i in arrays:
+            changed = np.flatnonzero(copies[i] != args[i])
+            if changed.size:
+                j = changed[0]
+                raise ValueError(
+                    f"{name} writes into its argument {names[i]} ({names[i]}[{j}] changed "
+                    f"from {args[i][j]!r} to {copies[i][j]!r} {self._where(t)}): callables "
+                    "must not modify x, u or p (the kernels' states, controls and the "
+                    "problem's parameters); work on a copy")
+        for i in arrays:        # reads and writes past the ends inside called functions
+            self._padding(fn, name, args, names, i, t)
+        return res
+
+    def _index_message(self, fn, name, args, names, arrays, t):
+        """Which argument and index the bounds check tripped on: the shortest extension
+        of one argument that removes the IndexError, then its last entry tells reads
+        from writes."""
+        checked = bounds_checked(fn)
+
+        def call(i, extra, last=0.0):
+            a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+            a[i] = np.concatenate([args[i], np.zeros(extra)])
+            a[i][-1:] = last if extra else a[i][-1:]
+            res = _outcome(checked, a)
+            return not (res[0] == "raised" and isinstance(res[1], IndexError)), res, a[i]
+
+        for i in arrays:
+            hi = 1
+            while hi <= MAX_EXTENSION and not call(i, hi)[0]:
+                hi *= 2
+            if hi > MAX_EXTENSION:
+                continue
+            lo = hi // 2            # fails at lo (or lo = 0), passes at hi
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                lo, hi = (lo, mid) if call(i, mid)[0] else (mid, hi)
+            index = args[i].size + hi - 1
+            _, ra, va = call(i, hi, 0.0)
+            _, rb, _ = call(i, hi, -1234.5)
+            if not _same(ra, rb):
+                return self._oob(name, names[i], index, t)
+            if va[-1] != 0.0:
+                return self._oob(name, names[i], index, t, write=True)
+            return (f"{name} indexes {names[i]} out of range {self._where(t)} (numba's bounds "
+                    f"check; {names[i]} has {self.sizes[names[i]][0]} = {args[i].size} "
+                    "entries): a negative index below -len or one computed from the length")
+        return (f"{name} indexes an array out of range {self._where(t)} (numba's bounds "
+                f"check), not x, u or p (none of them longer by up to {MAX_EXTENSION} "
+                "entries removes it): check its own arrays and indices")
+
+    def _oob(self, name, arg, index, t, write=False):
+        label, n = self.sizes[arg]
+        valid = f"valid indices 0..{n - 1}" if n else "no valid index"
+        what = "writes" if write else "reads"
+        return (f"{name} {what} {arg}[{index}] {self._where(t)}, but {arg} has {label} = {n} "
+                f"entries ({valid}); out of range, numba {what} arbitrary memory")
+
+    def _padding(self, fn, name, args, names, i, t):
+        def call(value, mark=None):
+            buf, view = _padded(args[i], value, mark)
+            a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+            a[i] = view
+            return _outcome(fn, a), buf
+        base, buf = call(0.0)
+        n = args[i].size
+        pad = np.concatenate([buf[:PAD], buf[PAD + n:]])
+        if np.any(pad != 0.0):
+            after = np.flatnonzero(buf[PAD + n:] != 0.0)
+            index = n + after[0] if after.size else np.flatnonzero(buf[:PAD] != 0.0)[-1] - PAD
+            raise IndexError(self._oob(name, names[i], index, t, write=True))
+        other, _ = call(-1234.5)
+        if _same(base, other):
+            return
+        for pos in list(range(PAD)) + [-j for j in range(1, PAD + 1)]:
+            if not _same(call(0.0, (pos, -1234.5))[0], base):
+                raise IndexError(self._oob(name, names[i], n + pos if pos >= 0 else pos, t))
+        raise IndexError(f"{name} reads past the end of {names[i]} {self._where(t)} "
+                         "(its result changes with the memory next to the array)")
+
+
+def probe(problem):
+    """Run every callable of ``problem`` at its probe points; return ``(n_g, n_h, n_b)``.
+
+    The first point, ``(x0, 0, 0, p)``, must give finite values (FloatingPointError);
+    every point must give the same output lengths (ValueError)."""
+    pr = problem
+    pb = Probe(pr.n_x, pr.n_u, pr.params.size, pr.tf)
+    u0 = np.zeros(pr.n_u)
+    times = (0.0, 0.5 * pr.tf, pr.tf)
+    lengths = {"dynamics": pr.n_x}
+    for name in ("dynamics", "running_cost", "inequality", "equality", "dynamics_jacobian",
+                 "terminal_cost", "final"):
+        fn = getattr(pr, name)
+        if fn is None:
+            continue
+        two = len(ROLES[name][0]) == 2
+        for t in (times[:1] if two else times):
+            args = (pr.x0, pr.params) if two else (pr.x0, u0, t, pr.params)
+            kind, out = pb.run(fn, name, args, t)
+            if kind == "raised":
+                if t == 0.0:
+                    raise _same_type(out, f"{name} raised {type(out).__name__}: {out} "
+                                          f"{pb._where(t)}") from out
+                continue
+            first = t == 0.0
+            if name == "dynamics_jacobian":
+                want = (pr.n_x, pr.n_x + pr.n_u)
+                if out.shape != want:
+                    raise ValueError(f"dynamics_jacobian must return shape {want} "
+                                     f"(n_x, n_x + n_u), got {out.shape} {pb._where(t)}")
+            elif isinstance(out, np.ndarray):
+                if name in lengths and out.size != lengths[name]:
+                    if name == "dynamics" and first:
+                        raise ValueError(f"dynamics must return an array of length {pr.n_x} "
+                                         f"(len(x0)), got length {out.size}")
+                    raise ValueError(f"{name} returned an array of length {out.size} "
+                                     f"{pb._where(t)}, but length {lengths[name]} at t = 0: "
+                                     "the output length must not change")
+                if out.size == 0 and name != "dynamics":
+                    raise ValueError(f"{name} returned an empty array {pb._where(t)}; the "
+                                     f"kernels would never call it: pass {name}=None instead")
+                lengths[name] = out.size
+            if first and not np.all(np.isfinite(out)):
+                raise FloatingPointError(f"{name} returned non-finite values at x0: {out}")
+    return lengths.get("inequality", 0), lengths.get("equality", 0), lengths.get("final", 0)
+
+
+def _same_type(exc, message):
+    """An exception of ``exc``'s type with ``message`` (RuntimeError if the type cannot)."""
+    try:
+        new = type(exc)(message)
+    except Exception:   # noqa: BLE001 - exotic constructor
+        return RuntimeError(message)
+    return new if str(new) == message else RuntimeError(message)
+
+
+# ---------------------------------------------------------------- 3. replay
+def _fd_points(mode, v, label):
+    """The finite-difference points of ``_column``/``terminal_gradient`` around ``v``."""
+    h = K.H_FORWARD if mode == K.FORWARD else K.H_CENTRAL
+    for j in range(v.size):
+        for s in ((1,) if mode == K.FORWARD else (1, -1)):
+            w = v.copy()
+            w[j] = v[j] + s * h * max(1.0, abs(v[j]))
+            yield j, s, w, f", at the finite-difference point {label}[{j}] {'+-'[s < 0]} h"
+
+
+def _evaluations(disc, xi, ui, t, stages, differentiate):
+    """The points at which a kernel evaluates the callables at one step, in its order:
+    ``(where, x, u, t, names)``; ``ui = None`` means the terminal cost at ``xi``.
+
+    ``stages``: the step is an RK4 start-up step; ``differentiate``: the kernel also
+    forms the basic Jacobians there (adjoint, ``point_jacobian``). The RK4 stage points
+    need the slope at the previous stage: send ``phi``'s output back (generator send)."""
+    pr = disc.problem
+    tau, mode = disc.tau, _MODES[disc.jacobian]
+    if ui is None:
+        terminal = ["terminal_cost"] + (["final"] if pr.n_b else [])
+        yield "", xi, None, t, terminal
+        if differentiate:
+            tmode = K.FORWARD if mode == K.FORWARD else K.CENTRAL
+            for _, _, xp, where in _fd_points(tmode, xi, "x"):
+                yield where, xp, None, t, terminal
+        return
+    running = ["running_cost"] + (["equality"] if pr.n_h else []) + \
+        (["inequality"] if pr.n_g else [])
+    slope = ["dynamics"] + running
+    centres = [("", xi, t)]
+    ks = yield "", xi, ui, t, slope
+    if stages:                                  # as _rk4_stages: z_s = x + c k_{s-1}
+        for s, c in ((2, 0.5 * tau), (3, 0.5 * tau), (4, tau)):
+            where = f", at RK4 stage {s} of the start-up step"
+            z = xi + c * ks
+            centres.insert(0, (where, z, t + c))
+            ks = yield where, z, ui, t + c, slope
+    if not differentiate:
+        return
+    names = running if mode == K.ANALYTIC else slope
+    for where, xc, tc in centres:               # stages 4..2, then x(i), as the adjoint
+        if mode == K.ANALYTIC:
+            yield where, xc, ui, tc, ["dynamics_jacobian"]
+        n = xc.size
+        both = np.concatenate([xc, ui])
+        for j, _, w, label in _fd_points(mode, both, "xu"):
+            label = label.replace(f"xu[{j}]", f"x[{j}]" if j < n else f"u[{j - n}]")
+            yield where + label, w[:n].copy(), w[n:].copy(), tc, names
+
+
+def _check_output(pr, name, out):
+    """None if ``out`` is what the kernel expects from ``name``, else (got, wanted)."""
+    want = {"dynamics": pr.n_x, "inequality": pr.n_g, "equality": pr.n_h,
+            "final": pr.n_b}.get(name)
+    if name == "dynamics_jacobian":
+        shape = (pr.n_x, pr.n_x + pr.n_u)
+        if np.shape(out) != shape:
+            return f"an array of shape {np.shape(out)}", f"shape {shape} (n_x, n_x + n_u)"
+    elif want is not None and np.size(out) != want:
+        what = "n_x = len(x0)" if name == "dynamics" else "its length at x0, t = 0"
+        return f"an array of length {np.size(out)}", f"length {want} ({what})"
+    return None
+
+
+def replay(disc, xi, ui, t, at, stages=False, differentiate=False, context=""):
+    """Evaluate the callables at one step as the kernel did (see :func:`_evaluations`);
+    return the exception naming the first that raises or returns the wrong length."""
+    pr = disc.problem
+    p = pr.params
+    gen = _evaluations(disc, np.array(xi, dtype=np.float64),
+                       None if ui is None else np.array(ui, dtype=np.float64), t, stages,
+                       differentiate)
+    sent = None
+    try:
+        while True:
+            where, xe, ue, te, names = gen.send(sent)
+            sent = None
+            for name in names:
+                fn = getattr(pr, name)
+                if fn is None:          # the package's default: constant, cannot fail
+                    continue
+                args = (xe.copy(), p.copy()) if ue is None else (xe.copy(), ue.copy(), te,
+                                                                  p.copy())
+                kind, out = _outcome(fn, args)
+                if kind == "raised":
+                    new = _same_type(out, f"{name} raised {type(out).__name__}: {out} "
+                                          f"{at}{where}")
+                    new.__cause__ = out
+                    return new
+                bad = _check_output(pr, name, out)
+                if bad is not None:
+                    return ValueError(f"{name} returned {bad[0]} {at}{where}; it must return "
+                                      f"{bad[1]} at every call")
+                if name == "dynamics":
+                    sent = out
+    except StopIteration:
+        pass
+    return RuntimeError(f"{context or 'a kernel'} stopped on an exception {at} that did not "
+                        "recur when the step was replayed in Python (is a callable not a "
+                        "pure function of its arguments?)")
+
+
+def step_failure(disc, phase, step, x, u):
+    """The exception for a kernel status ``failed_at(step)`` (or a raising terminal cost).
+
+    ``phase``: "forward" (rows of ``x`` valid up to ``step``), "adjoint" (``step = N``:
+    the terminal cost's gradient) or "terminal" (the cost ``Phi(x(N))``)."""
+    N, tau = disc.N, disc.tau
+    at = f"at step {step} (t = {step * tau:.6g})" if step < N else \
+        f"at the final state x(N), step N = {N} (t = {disc.problem.tf:.6g})"
+    if step >= N:
+        return replay(disc, x[N], None, disc.problem.tf, at,
+                      differentiate=phase == "adjoint", context=f"the {phase} pass")
+    return replay(disc, x[step], u[step], step * tau, at, stages=step < disc.order - 1,
+                  differentiate=phase == "adjoint", context=f"the {phase} pass")
+
+
+def point_failure(disc, what, x, u, t, exc, differentiate=True, stages=False):
+    """The exception for a single-point kernel (``what``) that raised ``exc`` at ``(x, u, t)``."""
+    at = f"at t = {t:.6g}" if u is not None else "at the final state"
+    new = replay(disc, x, u, t, at, stages=stages, differentiate=differentiate, context=what)
+    if isinstance(new, RuntimeError) and not isinstance(exc, RuntimeError):
+        return exc
+    return new
+
+
+# ---------------------------------------------------------------- memory
+def available_memory():
+    """Bytes of memory available to a new allocation (MemAvailable), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(N, n_x, n_u):
+    """Raise MemoryError, naming N and the bytes, if one gradient's buffers cannot fit.
+
+    One forward and one backward pass hold states, slopes and adjoints
+    (3 (N+1) n_x floats), cost state and running cost (2 (N+1)), controls and
+    gradient (2 N n_u)."""
+    need = 8 * ((N + 1) * (3 * n_x + 2) + 2 * N * n_u)
+    avail = available_memory()
+    if avail is not None and need > avail:
+        raise MemoryError(
+            f"N = {N} needs {need / 2**30:.3g} GiB ({need} bytes) for the trajectory, slope, "
+            f"adjoint and gradient buffers of n_x = {n_x}, n_u = {n_u}, more than the "
+            f"{avail / 2**30:.3g} GiB of memory available: choose a smaller N")
