@@ -11,6 +11,8 @@ Jacobians were added (tests/data/vehicle_rhs_fixture.npz).
 import os
 
 import numpy as np
+import pytest
+from numba import njit
 
 from bptt.vehicle import layout as L
 from bptt.vehicle.params import TYRE_SET_A, TYRE_SET_B, VehicleParams
@@ -37,7 +39,7 @@ def case_vp(c):
 
 def case_params(c):
     act, mu, _, _ = CASES[c]
-    t = np.arange(int(round(TF / DT)) + 1) * DT
+    t = np.arange(round(TF / DT) + 1) * DT
     df = np.radians(3.0) * np.sin(np.pi * t / 2.0)
     return case_vp(c).to_array(mu=mu, actuators=act, delta_f=df, dt=DT)
 
@@ -131,3 +133,190 @@ def test_rhs_bitwise_unchanged():
         n_diff7 += int(np.sum(f7.view(np.int64) != d["f7"][i].view(np.int64)))
     assert d["t"].size == 18 * 6 * 3
     assert (n_diff10, n_diff7) == (0, 0)
+
+
+# ------------------------------------------------------------------ exact Jacobians
+STEPS = (1e-3, 1e-4, 1e-5, 1e-6)
+
+
+def central_columns(f, x, u, t, p):
+    """Central differences of f, Richardson-extrapolated (error O(h^4)), for every column
+    of [d f/dx, d f/du] and every relative step s of :data:`STEPS` (h = s max(1, |v_j|)).
+    Returns an array (len(STEPS), n, n + m)."""
+    n, m = x.size, u.size
+    out = np.empty((len(STEPS), n, n + m))
+    for j in range(n + m):
+        v = x[j] if j < n else u[j - n]
+        for i, s in enumerate(STEPS):
+            h = s * max(1.0, abs(v))
+            c1 = (_shifted(f, x, u, t, p, j, h) - _shifted(f, x, u, t, p, j, -h)) / (2.0 * h)
+            c2 = (_shifted(f, x, u, t, p, j, 0.5 * h)
+                  - _shifted(f, x, u, t, p, j, -0.5 * h)) / h
+            out[i, :, j] = (4.0 * c2 - c1) / 3.0
+    return out
+
+
+def _shifted(f, x, u, t, p, j, d):
+    """f with entry j of [x; u] moved by d."""
+    xx, uu = x.copy(), u.copy()
+    if j < x.size:
+        xx[j] += d
+    else:
+        uu[j - x.size] += d
+    return f(xx, uu, t, p)
+
+
+def jacobian_error(J, C):
+    """Error of J against the central differences C (from :func:`central_columns`): per
+    entry |J - C| / max(1, |C|) (relative for entries >= 1, absolute below), maximised
+    over each column, for the step that fits that column best."""
+    e = np.abs(J[None] - C) / np.maximum(1.0, np.abs(C))
+    return e.max(axis=1).min(axis=0)
+
+
+def _models():
+    from bptt.vehicle import rhs7, rhs10
+    from bptt.vehicle.jacobian import jac7, jac10
+    return ((rhs10, jac10, 0), (rhs7, jac7, 1))
+
+
+@pytest.mark.parametrize("c", range(len(CASES)), ids=["-".join(map(str, k)) for k in CASES])
+def test_jacobian_matches_central_differences(c):
+    p = case_params(c)
+    X10, X7, U, T = sample_points(np.random.default_rng(100 + c), 6, p)
+    for f, jac, which in _models():
+        X = (X10, X7)[which]
+        worst = 0.0
+        for i in range(T.size):
+            J = jac(X[i], U[i], T[i], p)
+            assert J.shape == (X.shape[1], X.shape[1] + 2) and J.flags.c_contiguous
+            worst = max(worst, jacobian_error(J, central_columns(f, X[i], U[i], T[i], p)).max())
+        assert worst <= 1e-6, (CASES[c], ("10-DOF", "7-DOF")[which], worst)
+
+
+def test_samples_cover_the_switches_and_combined_slip():
+    """The points of the test above do reach the differential's gate and direction blend
+    (strictly inside the smoothstep ramps) and the tyres' combined-slip region."""
+    from bptt.vehicle import outputs10
+    n_gate = n_split = n_comb = 0
+    for c in range(len(CASES)):
+        p = case_params(c)
+        X10, _, U, T = sample_points(np.random.default_rng(100 + c), 6, p)
+        om_l, om_r = X10[:, L.IOM_RL], X10[:, L.IOM_RR]
+        k, e = p[L.P_KDIFF], p[L.P_OMEPS]
+        if p[L.P_DIFF]:
+            s = np.concatenate([(k * om_l - om_r) / e, (k * om_r - om_l) / e])
+            n_gate += int(np.sum((s > 0.0) & (s < 1.0)))
+            n_split += int(np.sum(np.abs(X10[:, L.IDT]) < p[L.P_TEPS]))
+        for i in range(T.size):
+            o = outputs10(X10[i], U[i], T[i], p)
+            kap = np.abs(o[L.O_KAPPA:L.O_KAPPA + 4])
+            alp = np.abs(o[L.O_ALPHA:L.O_ALPHA + 4])
+            n_comb += int(np.any((kap > 0.1) & (alp > 0.1)))
+    assert n_gate >= 40 and n_split >= 10 and n_comb >= 20, (n_gate, n_split, n_comb)
+
+
+def test_jacobian_structure():
+    """Positions do not act on the dynamics; the yaw angle only rotates (dX/dt, dY/dt):
+    d(dX/dt)/dpsi = -dY/dt and d(dY/dt)/dpsi = dX/dt."""
+    from bptt.vehicle import rhs10
+    from bptt.vehicle.jacobian import jac10
+    p = case_params(CASES.index(("ARS+TVD", 1.0, "A", "base")))
+    X10, _, U, T = sample_points(np.random.default_rng(5), 2, p)
+    for i in range(T.size):
+        J = jac10(X10[i], U[i], T[i], p)
+        f = rhs10(X10[i], U[i], T[i], p)
+        assert not J[:, [L.IX, L.IY]].any()
+        assert set(np.flatnonzero(J[:, L.IPSI])) == {L.IX, L.IY}
+        assert J[L.IX, L.IPSI] == pytest.approx(-f[L.IY], rel=1e-12, abs=1e-12)
+        assert J[L.IY, L.IPSI] == pytest.approx(f[L.IX], rel=1e-12, abs=1e-12)
+
+
+# ------------------------------------------------------------------ inside the optimisation
+def _vehicle_problem(actuators, mu, task, jacobian):
+    """A Sec. V.B problem (t_f = 6 s, tau = 3 ms, N = 2000) with the exact Jacobian."""
+    from bptt import Problem
+    from bptt.vehicle import initial_state, make_params, rhs10
+    from bptt.vehicle.jacobian import jac10
+    try:
+        from bptt.reproduce.manoeuvres import DoubleLaneChange, vehicle_problem
+    except ImportError:                                   # pragma: no cover
+        from bptt.manoeuvres import DoubleLaneChange, vehicle_problem
+    man = DoubleLaneChange()
+    df = np.radians(2.0) * np.sin(np.pi * np.arange(2001) * DT / 3.0)
+    p = make_params(df, TF, DT, mu, actuators)
+    pr = vehicle_problem(rhs10, initial_state(man.U0), TF, p, man, task)
+    return Problem(pr.dynamics, pr.x0, pr.tf, pr.n_u, pr.running_cost, pr.terminal_cost,
+                   pr.inequality, pr.equality, pr.final, pr.inequality_weight,
+                   pr.equality_weight, pr.final_weight, pr.params,
+                   jac10 if jacobian else None)
+
+
+@pytest.mark.parametrize("actuators,mu,task", [("ARS+TVD", 0.6, "tracking"),
+                                               ("driver", 1.0, "tracking"),
+                                               ("TVD", 1.0, "roll")])
+def test_gradient_with_exact_jacobian_matches_central(actuators, mu, task):
+    """BPTT gradient of the Fig. 1, 2 and 7 problems with jacobian="analytic" against
+    the same gradient with central-difference Jacobians, at smooth random controls."""
+    import bptt
+    prob = _vehicle_problem(actuators, mu, task, True)
+    t = np.arange(2000) * DT
+    u = np.column_stack([0.5 * np.sin(np.pi * t / 3.0), 0.8 * np.sin(np.pi * t / 2.0)])
+    u += 0.02 * np.random.default_rng(3).normal(size=u.shape)
+    ca, ga = bptt.discretize(prob, 2000, jacobian="analytic").value_and_gradient(u)
+    cc, gc = bptt.discretize(prob, 2000, jacobian="central").value_and_gradient(u)
+    assert ca == cc and np.isfinite(ca)
+    assert np.linalg.norm(ga - gc) <= 1e-6 * np.linalg.norm(gc)
+    assert np.max(np.abs(ga - gc)) <= 1e-6 * np.max(np.abs(gc))
+
+
+# ------------------------------------------------------------------ the generator
+def test_generated_module_is_current():
+    """jacobian.py is what bptt/vehicle/_adgen.py makes of the current model source."""
+    from bptt.vehicle import _adgen, jacobian
+    with open(jacobian.__file__) as fh:
+        committed = fh.read()
+    assert committed == _adgen.generate(), "run `python -m bptt.vehicle._adgen`"
+
+
+def test_stale_module_warns(monkeypatch):
+    from bptt.vehicle import jacobian
+    monkeypatch.setattr(jacobian, "SOURCE_DIGEST", "0" * 16)
+    with pytest.warns(RuntimeWarning, match="stale"):
+        jacobian._check_current()
+
+
+@njit(cache=False)
+def _toy(x, y, c):
+    if x > c:
+        z = np.sin(x) * y
+    else:
+        z = x / y
+    return z, np.sqrt(z * z + 1.0) - np.arctan(c * y) + abs(y) * np.exp(-x)
+
+
+@njit(cache=False)
+def _toy_pow(x):
+    return x ** 2
+
+
+def test_translation_of_a_small_function():
+    """Branch merge, products, quotients and intrinsics against hand derivatives."""
+    from bptt.vehicle import _adgen
+    src, name = _adgen.translate(_toy, (True, True, False))
+    ns = {"np": np, "njit": lambda **kw: (lambda f: f), "L": L}   # run as Python
+    exec(src, ns)  # noqa: S102 - the generator's own output
+    for x, y, c in ((0.7, -1.3, 0.2), (-0.4, 2.1, 0.2)):
+        z, w, zx, zy, wx, wy = ns[name](x, y, c)
+        if x > c:
+            dzx, dzy = np.cos(x) * y, np.sin(x)
+        else:
+            dzx, dzy = 1.0 / y, -x / y ** 2
+        r = z / np.sqrt(z * z + 1.0)
+        assert (z, w) == _toy.py_func(x, y, c)
+        np.testing.assert_allclose(
+            [zx, zy, wx, wy],
+            [dzx, dzy, r * dzx - abs(y) * np.exp(-x),
+             r * dzy - c / (1.0 + (c * y) ** 2) + np.sign(y) * np.exp(-x)], rtol=1e-14)
+    with pytest.raises(NotImplementedError, match="operator"):
+        _adgen.translate(_toy_pow, (True,))

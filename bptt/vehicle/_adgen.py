@@ -1,9 +1,9 @@
 """Forward-mode source transformation of the vehicle models: writes :mod:`bptt.vehicle.jacobian`.
 
-``python -m bptt.vehicle._adgen`` reads the numba sources of ``_eval10`` /
-``_eval7`` and of every model function they call, and generates numba code for
-the exact Jacobian ``[d phi/dx, d phi/du]`` of eq. (36)'s basic step (the
-derivative of the right-hand side; the discretisation is applied by the core).
+``python -m bptt.vehicle._adgen`` reads the numba sources of ``eval10`` /
+``eval7`` and of every model function they call, and generates numba code for
+the exact basic Jacobians ``X = d phi/dx``, ``U = d phi/du`` of eqs. (33)-(34),
+"analytically" in the sense of eq. (36) (the discretisation is applied by the core).
 The model is thus written once, in readable form; the tangent is derived from
 it mechanically, and ``tests/test_vehicle_jacobian.py`` regenerates it and fails
 if the committed module differs (the generated module also warns at import when
@@ -374,7 +374,10 @@ class Func:
         codes = [_val(a).v for a in args]
         spec = self.gen.spec(fn.obj, tuple(active)) if any(active) else None
         if spec is None:               # passive, or no partials: call the model function
-            self.gen.imports[name] = py.__module__
+            if name.startswith("_"):   # (a value-only copy of a private one)
+                name = self.gen.spec(fn.obj, (False,) * len(args), copy=True)["name"]
+            else:
+                self.gen.imports[name] = py.__module__
             return Val(f"{name}({', '.join(codes)})")
         args = [self.mat(blk, a) if act else _val(a) for a, act in zip(args, active)]
         codes = [a.v for a in args]
@@ -539,7 +542,9 @@ def _unflatten(shape, it):
 
 
 # ----------------------------------------------------------------- specs
-def _spec(self, fn, active):
+def _spec(self, fn, active, copy=False):
+    """Translation of ``fn`` for the activity pattern ``active`` of its arguments
+    (None if no output depends on an active one); ``copy``: a value-only copy."""
     key = (fn.py_func.__module__, fn.py_func.__name__, active)
     if key in self.specs:
         return self.specs[key]
@@ -564,18 +569,22 @@ def _spec(self, fn, active):
         leaves.append(lv)
     n_out = len(leaves[0])
     partials = [sorted({k for lv in leaves for k in lv[i].t}) for i in range(n_out)]
-    if not any(partials):
+    if not any(partials) and not copy:
         self.specs[key] = None
         return None
-    name = f"_d_{tree.name.lstrip('_')}_" + "".join("a" if a else "p" for a in active)
+    if copy:
+        name = f"_v_{tree.name.lstrip('_')}"
+    else:
+        name = f"_d_{tree.name.lstrip('_')}_" + "".join("a" if a else "p" for a in active)
     for rid, lv in enumerate(leaves):
         codes = [v.v for v in lv] + [v.t.get(j, "0.0") for i, v in enumerate(lv)
                                      for j in partials[i]]
         _replace_return(blk, rid, "return " + ", ".join(codes))
     wrt = ", ".join(p for p, a in zip(params, active) if a)
+    doc = (f"Copy of {tree.name} (values only)." if copy else
+           f"{tree.name} and its partial derivatives with respect to {wrt}.")
     spec = {"name": name, "params": params, "block": blk, "shape": shape,
-            "leaves": leaves[0], "partials": partials,
-            "doc": f"{tree.name} and its partial derivatives with respect to {wrt}."}
+            "leaves": leaves[0], "partials": partials, "doc": doc}
     self.specs[key] = spec
     self.spec_order.append(key)
     return spec
@@ -691,11 +700,12 @@ def generate():
               "want": Const(False, "False")}
     tops = []
     for fn, name, nx, nxc, what in (
-            (model10._eval10, "jac10", 18, "L.N_STATES", "10-DOF model, :func:`rhs10`"),
-            (model7._eval7, "jac7", 12, "L.N_STATES_7", "7-DOF model, :func:`rhs7`")):
+            (model10.eval10, "jac10", 18, "L.N_STATES", "10-DOF model, :func:`rhs10`"),
+            (model7.eval7, "jac7", 12, "L.N_STATES_7", "7-DOF model, :func:`rhs7`")):
         b = dict(common, x=ArrIn("x", 0, "0"), u=ArrIn("u", nx, nxc))
-        doc = (f"Exact Jacobian ``[d phi/dx, d phi/du]`` (eq. (36)) of the {what}: "
-               f"shape ({nxc}, {nxc} + 2),\n    same arguments as the right-hand side.")
+        doc = (f"Exact ``[X U] = [d phi/dx, d phi/du]`` (eqs. (33)-(34), (36)) of the {what}."
+               f"\n\n    Same arguments as the right-hand side; returns a C-contiguous array of "
+               f"shape\n    ({nxc}, {nxc} + 2).")
         lines, _ = _top(gen, fn, name, nxc, 2, b, doc)
         tops.append(lines)
     digest = source_digest(gen.sources)
@@ -711,17 +721,34 @@ def generate():
     srcs = "".join(f"\n    {q!r}," for q in sorted(gen.sources))
     out.append(f'\n__all__ = ["jac10", "jac7"]\n\n#: model functions this module was generated from'
                f'\nSOURCES = ({srcs}\n)\nSOURCE_DIGEST = "{digest}"\n')
+    out.append(_render_specs(gen))
+    for lines in tops:
+        out.append("\n")
+        out.append("\n".join(lines))
+    out.append(_FOOTER)
+    return "\n".join(out) + "\n"
+
+
+def _render_specs(gen):
+    out = []
     for key in gen.spec_order:
         s = gen.specs[key]
         _dce(s["block"])
         out.append(f"\n@njit(cache=True, fastmath=False)\ndef {s['name']}"
                    f"({', '.join(s['params'])}):\n    \"\"\"{s['doc']}\"\"\"")
         out.append("\n".join(_render(s["block"], 1)))
-    for lines in tops:
-        out.append("\n")
-        out.append("\n".join(lines))
-    out.append(_FOOTER)
-    return "\n".join(out) + "\n"
+    return "\n".join(out)
+
+
+def translate(fn, active):
+    """Tangent of one ``@njit`` function of scalars: ``(source, name)`` of the generated
+    function returning its values and then the partial derivatives of each output with
+    respect to the arguments flagged in ``active`` (for tests and inspection)."""
+    gen = Gen()
+    spec = gen.spec(fn, tuple(bool(a) for a in active))
+    if spec is None:
+        raise ValueError(f"no output of {fn.py_func.__name__} depends on the active arguments")
+    return _render_specs(gen), spec["name"]
 
 
 def source_digest(sources):

@@ -6,8 +6,8 @@ see that module) from
 bptt.vehicle.common.corner, bptt.vehicle.common.diff_transfer,
 bptt.vehicle.common.four_corners, bptt.vehicle.common.smooth_pos,
 bptt.vehicle.common.smoothstep, bptt.vehicle.common.wheel_accel,
-bptt.vehicle.model10._eval10, bptt.vehicle.model10._kinematics,
-bptt.vehicle.model7._eval7, bptt.vehicle.tyre._sgn, bptt.vehicle.tyre.mf52,
+bptt.vehicle.model10._kinematics, bptt.vehicle.model10.eval10,
+bptt.vehicle.model7.eval7, bptt.vehicle.tyre._sgn, bptt.vehicle.tyre.mf52,
 bptt.vehicle.tyre.tyre_side.
 
 Regenerate after any change of these functions; tests/test_vehicle_jacobian.py
@@ -23,7 +23,6 @@ from numba import njit
 
 from . import layout as L
 from .common import delta_f_at
-from .tyre import _sgn
 
 __all__ = ["jac10", "jac7"]
 
@@ -35,14 +34,14 @@ SOURCES = (
     'bptt.vehicle.common.smooth_pos',
     'bptt.vehicle.common.smoothstep',
     'bptt.vehicle.common.wheel_accel',
-    'bptt.vehicle.model10._eval10',
     'bptt.vehicle.model10._kinematics',
-    'bptt.vehicle.model7._eval7',
+    'bptt.vehicle.model10.eval10',
+    'bptt.vehicle.model7.eval7',
     'bptt.vehicle.tyre._sgn',
     'bptt.vehicle.tyre.mf52',
     'bptt.vehicle.tyre.tyre_side',
 )
-SOURCE_DIGEST = "111f60b19e353588"
+SOURCE_DIGEST = "adc66419cbb3e502"
 
 
 @njit(cache=True, fastmath=False)
@@ -52,6 +51,15 @@ def _d_smooth_pos_ap(x, c):
     sqrt_109 = np.sqrt(t_108)
     dsqrt_110 = (0.5 / sqrt_109)
     return (0.5 * (x + sqrt_109)), 0.5 * ((1.0 + dsqrt_110 * ((x + x))))
+
+@njit(cache=True, fastmath=False)
+def _v_sgn(x):
+    """Copy of _sgn (values only)."""
+    if (x > 0.0):
+        return 1.0
+    if (x < 0.0):
+        return (-1.0)
+    return 0.0
 
 @njit(cache=True, fastmath=False)
 def _d_mf52_aaappp(kappa, tana, Fz, p, lam_ky, mu):
@@ -67,8 +75,8 @@ def _d_mf52_aaappp(kappa, tana, Fz, p, lam_ky, mu):
     Dx_150 = (t_149 * Fz)
     Dx_150_d2 = (Fz * (mu * (p[(L.P_TYRE + L.T_PDX2)] * dfz_146_d2)) + t_149)
     t_151 = (p[(L.P_TYRE + L.T_PEX3)] * dfz_146)
-    Ex_152 = (((p[(L.P_TYRE + L.T_PEX1)] + (p[(L.P_TYRE + L.T_PEX2)] * dfz_146)) + (t_151 * dfz_146)) * (1.0 - (p[(L.P_TYRE + L.T_PEX4)] * _sgn(kx_147))))
-    Ex_152_d2 = (1.0 - (p[(L.P_TYRE + L.T_PEX4)] * _sgn(kx_147))) * ((p[(L.P_TYRE + L.T_PEX2)] * dfz_146_d2 + (dfz_146 * (p[(L.P_TYRE + L.T_PEX3)] * dfz_146_d2) + t_151 * dfz_146_d2)))
+    Ex_152 = (((p[(L.P_TYRE + L.T_PEX1)] + (p[(L.P_TYRE + L.T_PEX2)] * dfz_146)) + (t_151 * dfz_146)) * (1.0 - (p[(L.P_TYRE + L.T_PEX4)] * _v_sgn(kx_147))))
+    Ex_152_d2 = (1.0 - (p[(L.P_TYRE + L.T_PEX4)] * _v_sgn(kx_147))) * ((p[(L.P_TYRE + L.T_PEX2)] * dfz_146_d2 + (dfz_146 * (p[(L.P_TYRE + L.T_PEX3)] * dfz_146_d2) + t_151 * dfz_146_d2)))
     if (Ex_152 > 1.0):
         Ex_153 = 1.0
         Ex_153_d2 = 0.0
@@ -107,8 +115,8 @@ def _d_mf52_aaappp(kappa, tana, Fz, p, lam_ky, mu):
     muy_176_d2 = mu * (p[(L.P_TYRE + L.T_PDY2)] * dfz_146_d2)
     Dy_177 = (muy_176 * Fz)
     Dy_177_d2 = (Fz * muy_176_d2 + muy_176)
-    Ey_178 = ((p[(L.P_TYRE + L.T_PEY1)] + (p[(L.P_TYRE + L.T_PEY2)] * dfz_146)) * (1.0 - (p[(L.P_TYRE + L.T_PEY3)] * _sgn(ay_174))))
-    Ey_178_d2 = (1.0 - (p[(L.P_TYRE + L.T_PEY3)] * _sgn(ay_174))) * (p[(L.P_TYRE + L.T_PEY2)] * dfz_146_d2)
+    Ey_178 = ((p[(L.P_TYRE + L.T_PEY1)] + (p[(L.P_TYRE + L.T_PEY2)] * dfz_146)) * (1.0 - (p[(L.P_TYRE + L.T_PEY3)] * _v_sgn(ay_174))))
+    Ey_178_d2 = (1.0 - (p[(L.P_TYRE + L.T_PEY3)] * _v_sgn(ay_174))) * (p[(L.P_TYRE + L.T_PEY2)] * dfz_146_d2)
     if (Ey_178 > 1.0):
         Ey_179 = 1.0
         Ey_179_d2 = 0.0
@@ -454,8 +462,10 @@ def _d_wheel_accel_aaaapp(torque, fxw, Fz, omega, iw, p):
 
 @njit(cache=True, fastmath=False)
 def jac10(x, u, t, p):
-    """Exact Jacobian ``[d phi/dx, d phi/du]`` (eq. (36)) of the 10-DOF model, :func:`rhs10`: shape (L.N_STATES, L.N_STATES + 2),
-    same arguments as the right-hand side."""
+    """Exact ``[X U] = [d phi/dx, d phi/du]`` (eqs. (33)-(34), (36)) of the 10-DOF model, :func:`rhs10`.
+
+    Same arguments as the right-hand side; returns a C-contiguous array of shape
+    (L.N_STATES, L.N_STATES + 2)."""
     J = np.zeros((L.N_STATES, L.N_STATES + 2))
     U_1 = x[L.IU]
     V_2 = x[L.IV]
@@ -1700,8 +1710,10 @@ def jac10(x, u, t, p):
 
 @njit(cache=True, fastmath=False)
 def jac7(x, u, t, p):
-    """Exact Jacobian ``[d phi/dx, d phi/du]`` (eq. (36)) of the 7-DOF model, :func:`rhs7`: shape (L.N_STATES_7, L.N_STATES_7 + 2),
-    same arguments as the right-hand side."""
+    """Exact ``[X U] = [d phi/dx, d phi/du]`` (eqs. (33)-(34), (36)) of the 7-DOF model, :func:`rhs7`.
+
+    Same arguments as the right-hand side; returns a C-contiguous array of shape
+    (L.N_STATES_7, L.N_STATES_7 + 2)."""
     J = np.zeros((L.N_STATES_7, L.N_STATES_7 + 2))
     U_477 = x[L.J_U]
     V_478 = x[L.J_V]

@@ -77,7 +77,11 @@ def ground_velocity10(x, p):
 
 
 @njit(cache=True, fastmath=False)
-def _eval10(x, u, t, p, xd, out, want):
+def eval10(x, u, t, p, xd, out, want):
+    """Body of the 10-DOF model: writes dx/dt into ``xd`` and, if ``want``, the derived
+    outputs into ``out``.  The single definition of the physics: :func:`rhs10`,
+    :func:`outputs10` and the generated Jacobian :func:`bptt.vehicle.jacobian.jac10`
+    all come from it."""
     U = x[L.IU]
     V = x[L.IV]
     W = x[L.IW]
@@ -244,7 +248,7 @@ def rhs10(x, u, t, p):
     """dx/dt of the 10-DOF model; signature (float64[::1], float64[::1], float64,
     float64[::1]) -> float64[::1] as required by :class:`bptt.Problem`."""
     xd = np.empty(L.N_STATES)
-    _eval10(x, u, t, p, xd, xd, False)
+    eval10(x, u, t, p, xd, xd, False)
     return xd
 
 
@@ -254,5 +258,5 @@ def outputs10(x, u, t, p):
     beta (rad), steer angles, realised torque transfer, tyre loads/forces/slips."""
     xd = np.empty(L.N_STATES)
     out = np.empty(L.N_OUTPUTS)
-    _eval10(x, u, t, p, xd, out, True)
+    eval10(x, u, t, p, xd, out, True)
     return out

@@ -19,7 +19,11 @@ __all__ = ["rhs7", "outputs7"]
 
 
 @njit(cache=True, fastmath=False)
-def _eval7(x, u, t, p, xd, out, want):
+def eval7(x, u, t, p, xd, out, want):
+    """Body of the 7-DOF model: writes dx/dt into ``xd`` and, if ``want``, the derived
+    outputs into ``out``.  The single definition of the physics: :func:`rhs7`,
+    :func:`outputs7` and the generated Jacobian :func:`bptt.vehicle.jacobian.jac7`
+    all come from it."""
     U = x[L.J_U]
     V = x[L.J_V]
     R = x[L.J_R]
@@ -93,7 +97,7 @@ def _eval7(x, u, t, p, xd, out, want):
 def rhs7(x, u, t, p):
     """dx/dt of the 7-DOF model (12 states), same signature as :func:`rhs10`."""
     xd = np.empty(L.N_STATES_7)
-    _eval7(x, u, t, p, xd, xd, False)
+    eval7(x, u, t, p, xd, xd, False)
     return xd
 
 
@@ -101,5 +105,5 @@ def rhs7(x, u, t, p):
 def outputs7(x, u, t, p):
     xd = np.empty(L.N_STATES_7)
     out = np.empty(L.N_OUTPUTS)
-    _eval7(x, u, t, p, xd, out, True)
+    eval7(x, u, t, p, xd, out, True)
     return out

@@ -13,9 +13,9 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-from test_vehicle_jacobian import CASES, case_params, sample_points  # noqa: E402
+from test_vehicle_jacobian import CASES, case_params, sample_points
 
-from bptt.vehicle import rhs7, rhs10  # noqa: E402
+from bptt.vehicle import rhs7, rhs10
 
 
 def main():
