@@ -1,0 +1,582 @@
+"""Compiled kernels of the second-order sweep (:mod:`bptt.ilqr`).
+
+Same conventions as :mod:`bptt._kernels`: explicit signatures in which the
+user's callables are numba first-class function types, so everything is
+compiled once and loaded from numba's disk cache afterwards. The basic
+Jacobians ``X(i), U(i)`` of eq. (36) come from ``_kernels.point_jacobian``,
+bitwise the columns the adjoint sweep uses. It is passed in as a function
+value too (type ``POINT_JACOBIAN_FN``), not called by name: numba's disk
+cache does not notice edits of functions in other files that a cached kernel
+calls by name, and would keep running the old code.
+
+Derivative variables are ``z = [x; u]`` (``nv = n + m`` entries). Second
+derivatives of scalar functions are forward second differences with steps
+``h_j = eps^(1/4) max(1, |z_j|)``: exact up to round-off (~1e-8 relative) for
+quadratic functions, O(h) otherwise. That only turns Newton-type
+convergence from quadratic into fast linear; the gradient (and so the fixed
+point) stays the adjoint's.
+"""
+
+import numpy as np
+from numba import njit
+
+from numba import types
+
+from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC,
+                          VECTOR_FN, float64, int64)
+
+_EPS = np.finfo(np.float64).eps
+_H_JAC = np.sqrt(_EPS)          # first differences (penalty Jacobians)
+_H_HESS = _EPS ** 0.25          # second differences
+_T3 = float64[:, :, ::1]
+_FNS = (VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN, TERMINAL_FN, FINAL_FN)  # phi F0 g h Phi0 b
+#: type of ``_kernels.point_jacobian``
+POINT_JACOBIAN_FN = types.FunctionType(int64(
+    VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN, JACOBIAN_FN, VEC, VEC, VEC, int64, VEC, VEC,
+    float64, VEC, float64, MAT, MAT, MAT, MAT))
+
+
+@njit
+def _stencil(z, scale_h, ia, ib, ha, hb):
+    """Points of the forward second-difference stencil around ``z``.
+
+    Point ``s`` is ``z + ha[s] e_ia[s] + hb[s] e_ib[s]``: ``s = 0`` is ``z``,
+    ``1..nv`` the single steps, then the pairs ``j <= k``. A zero step leaves
+    the entry bitwise unchanged, so the evaluators need no branches (which
+    keeps their calls of the user functions cheap). Steps are representable,
+    ``h = (z + h) - z``.
+    """
+    nv = z.size
+    ia[0] = ib[0] = 0
+    ha[0] = hb[0] = 0.0
+    s = 1 + nv
+    for j in range(nv):
+        v = z[j]
+        h = (v + scale_h * max(1.0, abs(v))) - v
+        ia[1 + j], ha[1 + j], ib[1 + j], hb[1 + j] = j, h, 0, 0.0
+    for j in range(nv):
+        for k in range(j, nv):
+            ia[s], ha[s], ib[s], hb[s] = j, ha[1 + j], k, ha[1 + k]
+            s += 1
+
+
+@njit(inline="always")
+def _bump(z, ia, ib, ha, hb, s):
+    a, b = ia[s], ib[s]
+    va = z[a]
+    z[a] = va + ha[s]
+    vb = z[b]
+    z[b] = vb + hb[s]
+    return va, vb
+
+
+@njit(inline="always")
+def _unbump(z, ia, ib, s, va, vb):
+    z[ib[s]] = vb
+    z[ia[s]] = va
+
+
+@njit
+def _values_F0(F0, z, n, t, p, ia, ib, ha, hb, vals):
+    xw, uw = z[:n], z[n:]
+    for s in range(vals.size):
+        va, vb = _bump(z, ia, ib, ha, hb, s)
+        vals[s] = F0(xw, uw, t, p)
+        _unbump(z, ia, ib, s, va, vb)
+
+
+@njit
+def _values_w_phi(phi, w, z, n, t, p, ia, ib, ha, hb, vals):
+    xw, uw = z[:n], z[n:]
+    for s in range(vals.size):
+        va, vb = _bump(z, ia, ib, ha, hb, s)
+        d = phi(xw, uw, t, p)
+        _unbump(z, ia, ib, s, va, vb)
+        if d.size != n:
+            raise ValueError("dynamics returned an array of the wrong length")
+        acc = 0.0
+        for r in range(n):
+            acc += w[r] * d[r]
+        vals[s] = acc
+
+
+@njit
+def _values_Phi0(Phi0, x, p, ia, ib, ha, hb, vals):
+    for s in range(vals.size):
+        va, vb = _bump(x, ia, ib, ha, hb, s)
+        vals[s] = Phi0(x, p)
+        _unbump(x, ia, ib, s, va, vb)
+
+
+@njit
+def _add_hessian(vals, ha, nv, scale, H):
+    """``H += scale * (forward second differences of the stencil values)``."""
+    s = 1 + nv
+    f0 = vals[0]
+    for j in range(nv):
+        for k in range(j, nv):
+            val = scale * ((vals[s] - vals[1 + j]) - (vals[1 + k] - f0)) / (ha[1 + j] * ha[1 + k])
+            H[j, k] += val
+            if k != j:
+                H[k, j] += val
+            s += 1
+
+
+@njit
+def _jacobian_vec(c, z, n, t, p, c0, Jc):
+    """Forward-difference Jacobian (n_c x nv) of a penalty vector ``c(x, u, t)``."""
+    xw, uw = z[:n], z[n:]
+    for j in range(z.size):
+        v = z[j]
+        z[j] = v + _H_JAC * max(1.0, abs(v))
+        hh = z[j] - v
+        cj = c(xw, uw, t, p)
+        z[j] = v
+        for k in range(c0.size):
+            Jc[k, j] = (cj[k] - c0[k]) / hh
+
+
+@njit
+def _jacobian_final(b, x, p, c0, Jc):
+    """Forward-difference Jacobian (n_b x n) of the final conditions ``b(x)``."""
+    for j in range(x.size):
+        v = x[j]
+        x[j] = v + _H_JAC * max(1.0, abs(v))
+        hh = x[j] - v
+        cj = b(x, p)
+        x[j] = v
+        for k in range(c0.size):
+            Jc[k, j] = (cj[k] - c0[k]) / hh
+
+
+@njit
+def _add_gauss_newton(c0, Jc, wc, active_only, scale, H):
+    """``H += scale sum_k 2 w_k grad(c_k) grad(c_k)^T`` for penalty terms ``w_k c_k^2``
+    (with ``active_only`` over ``c_k >= 0`` only, the H+ of eq. (10)): the
+    Gauss–Newton part of their Hessian, ``2 w c c_zz`` dropped."""
+    if c0.size != wc.size:
+        raise ValueError("a constraint callable returned an array of the wrong length")
+    nv = Jc.shape[1]
+    for k in range(c0.size):
+        if active_only and c0[k] < 0.0:
+            continue
+        wk = 2.0 * scale * wc[k]
+        for j in range(nv):
+            a = wk * Jc[k, j]
+            for l in range(nv):
+                H[j, l] += a * Jc[k, l]
+
+
+@njit(inline="always")
+def _finite(M):
+    for v in M.ravel():
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+@njit
+def _stencil_arrays(nv):
+    S = 1 + nv + nv * (nv + 1) // 2
+    return (np.empty(S, np.int64), np.empty(S, np.int64), np.empty(S), np.empty(S),
+            np.empty(S))
+
+
+@njit(int64(POINT_JACOBIAN_FN, *_FNS, JACOBIAN_FN, VEC, VEC, VEC, int64, int64, float64, MAT,
+            MAT, MAT, VEC, _T3, _T3, MAT, MAT, _T3, MAT, _T3), cache=True)
+def linearize(point_jacobian, phi, F0, g, h, Phi0, b, jac_fn, wg, wh, p, mode, has_F0, tau, Xs,
+              U, Fs, Fc, JX, JU, CX, CU, HZ, G0, GZ):
+    """Basic Jacobians and stage-cost Hessians along a trajectory (``k = 1``).
+
+    For every step ``i``: ``JX[i], JU[i]`` (dynamics rows of ``X(i), U(i)``,
+    eq. (36)), ``CX[i], CU[i]`` (their cost-state row: the gradient of the
+    penalised ``F`` of eq. (8)) and ``HZ[i]`` (nv x nv), the Hessian of the
+    stage cost ``tau F`` with the penalties by their Gauss–Newton terms,
+    ``tau (F0_zz + 2 K_h h_z^T h_z + 2 K_g g_z^T g_z [g >= 0])``. The
+    inequalities and their Jacobians go to ``G0[i]`` (n_g) and ``GZ[i]``
+    (n_g x nv) for the active-set prediction of :func:`riccati`.
+    Returns -1, or the first step with a non-finite entry.
+    """
+    N, m = U.shape
+    n = Xs.shape[1]
+    nv = n + m
+    p = p.copy()                 # the callables get a private copy, as in _kernels
+    z = np.empty(nv)
+    xw, uw = z[:n], z[n:]
+    JcX = np.empty((1, n))
+    JcU = np.empty((1, m))
+    ia, ib, ha, hb, vals = _stencil_arrays(nv)
+    Jh = np.empty((wh.size, nv))
+    for i in range(N):
+        t = i * tau
+        xw[:] = Xs[i]
+        uw[:] = U[i]
+        point_jacobian(phi, F0, g, h, jac_fn, wg, wh, p, mode, xw, uw, t, Fs[i], Fc[i],
+                       JX[i], JU[i], JcX, JcU)
+        CX[i] = JcX[0]
+        CU[i] = JcU[0]
+        Hi = HZ[i]
+        Hi[:, :] = 0.0
+        if has_F0:
+            _stencil(z, _H_HESS, ia, ib, ha, hb)
+            _values_F0(F0, z, n, t, p, ia, ib, ha, hb, vals)
+            _add_hessian(vals, ha, nv, tau, Hi)
+        if wh.size:
+            c0 = h(xw, uw, t, p)
+            _jacobian_vec(h, z, n, t, p, c0, Jh)
+            _add_gauss_newton(c0, Jh, wh, False, tau, Hi)
+        if wg.size:
+            c0 = g(xw, uw, t, p)
+            _jacobian_vec(g, z, n, t, p, c0, GZ[i])
+            _add_gauss_newton(c0, GZ[i], wg, True, tau, Hi)
+            G0[i] = c0
+        if not (_finite(JX[i]) and _finite(JU[i]) and _finite(CX[i]) and _finite(CU[i])
+                and _finite(Hi)):
+            return i
+    return -1
+
+
+@njit(int64(TERMINAL_FN, FINAL_FN, VEC, VEC, int64, VEC, MAT), cache=True)
+def terminal_hessian(Phi0, b, wb, p, has_Phi0, x, H):
+    """Hessian (n x n) of the penalised terminal cost ``Phi`` of eq. (9): ``Phi0_xx``
+    by differences plus the Gauss–Newton term ``2 K_b b_x^T b_x``. Returns -1 if finite."""
+    n = x.size
+    p = p.copy()
+    H[:, :] = 0.0
+    xw = x.copy()
+    if has_Phi0:
+        ia, ib, ha, hb, vals = _stencil_arrays(n)
+        _stencil(xw, _H_HESS, ia, ib, ha, hb)
+        _values_Phi0(Phi0, xw, p, ia, ib, ha, hb, vals)
+        _add_hessian(vals, ha, n, 1.0, H)
+    if wb.size:
+        c0 = b(xw, p)
+        Jb = np.empty((c0.size, n))
+        _jacobian_final(b, xw, p, c0, Jb)
+        _add_gauss_newton(c0, Jb, wb, False, 1.0, H)
+    return -1 if _finite(H) else 0
+
+
+@njit(int64(VEC, float64, _T3, _T3, MAT, MAT, MAT), cache=True)
+def adjoint_gradient(lamN, tau, JX, JU, CX, CU, G):
+    """``G = dJ/du`` (N x m) from the stored Jacobians: the adjoint recursion of
+    ``_kernels.adjoint`` for ``k = 1``, with its order of operations, so the
+    result is bitwise that of :meth:`Discretization.value_and_gradient`."""
+    N, n, m = JU.shape
+    lam = lamN.copy()
+    mu = np.empty(n)
+    gx = np.empty(n)
+    for l in range(N - 1, -1, -1):
+        for r in range(n):
+            mu[r] = tau * lam[r]
+        for j in range(n):
+            acc = CX[l, j] * tau
+            for r in range(n):
+                acc += JX[l, r, j] * mu[r]
+            gx[j] = acc
+        for j in range(m):
+            acc = CU[l, j] * tau
+            for r in range(n):
+                acc += JU[l, r, j] * mu[r]
+            G[l, j] = acc
+        for r in range(n):
+            lam[r] = lam[r] + gx[r]
+        if not (_finite(lam) and _finite(G[l])):
+            return l
+    return -1
+
+
+@njit
+def _cholesky(S, L):
+    """``S = L L^T`` (lower); False unless ``S`` is numerically positive definite."""
+    m = S.shape[0]
+    for a in range(m):
+        for c in range(a + 1):
+            s = S[a, c]
+            for k in range(c):
+                s -= L[a, k] * L[c, k]
+            if a == c:
+                if not (s > 0.0 and np.isfinite(s)):
+                    return False
+                L[a, a] = np.sqrt(s)
+            else:
+                L[a, c] = s / L[c, c]
+    return True
+
+
+@njit
+def _cho_solve(L, y):
+    """``y <- (L L^T)^{-1} y`` in place."""
+    m = L.shape[0]
+    for a in range(m):
+        s = y[a]
+        for k in range(a):
+            s -= L[a, k] * y[k]
+        y[a] = s / L[a, a]
+    for a in range(m - 1, -1, -1):
+        s = y[a]
+        for k in range(a + 1, m):
+            s -= L[k, a] * y[k]
+        y[a] = s / L[a, a]
+
+
+@njit
+def _solve_step(Qu, Qux, Quu, reg, S, L, k, Kg, col):
+    """``k = -(Q_uu + reg I)^-1 Q_u``, ``K = -(Q_uu + reg I)^-1 Q_ux``; False if not PD."""
+    m, n = Qux.shape
+    for r in range(m):
+        for c in range(m):
+            S[r, c] = 0.5 * (Quu[r, c] + Quu[c, r])
+        S[r, r] += reg
+    if not _cholesky(S, L):
+        return False
+    for r in range(m):
+        k[r] = -Qu[r]
+    _cho_solve(L, k)
+    for c in range(n):
+        for r in range(m):
+            col[r] = -Qux[r, c]
+        _cho_solve(L, col)
+        for r in range(m):
+            Kg[r, c] = col[r]
+    return True
+
+
+@njit
+def _predicted_active(g0, gz, wg, tau, k, unbounded, n, Qx, Qu, Qxx, Qux, Quu):
+    """Add ``tau K_g (g + g_z dz)^2`` to the Q model for every inequality with
+    ``g < 0`` now but ``g + g_u k > 0`` after the step ``k`` (``unbounded``:
+    ``g_u k > 0``, for a step of any length along ``k``); True if any was added.
+
+    Without it the model of such a point ignores the penalty beyond the kink
+    of ``H+`` (eq. (10)), its step overshoots far into the penalty and the
+    line search has to cut the whole step.
+    """
+    added = False
+    m = k.size
+    for c in range(g0.size):
+        if g0[c] >= 0.0:
+            continue
+        slope = 0.0
+        for j in range(m):
+            slope += gz[c, n + j] * k[j]
+        if (slope <= 0.0) if unbounded else (g0[c] + slope <= 0.0):
+            continue
+        added = True
+        w2 = 2.0 * tau * wg[c]
+        a = w2 * g0[c]
+        for j in range(n):
+            Qx[j] += a * gz[c, j]
+        for j in range(m):
+            Qu[j] += a * gz[c, n + j]
+        for r in range(n):
+            for s in range(n):
+                Qxx[r, s] += w2 * gz[c, r] * gz[c, s]
+        for r in range(m):
+            for s in range(n):
+                Qux[r, s] += w2 * gz[c, n + r] * gz[c, s]
+            for s in range(m):
+                Quu[r, s] += w2 * gz[c, n + r] * gz[c, n + s]
+    return added
+
+
+@njit(int64(VECTOR_FN, int64, VEC, float64, float64, MAT, MAT, _T3, _T3, MAT, MAT, _T3, VEC,
+            MAT, _T3, VEC, MAT, MAT, _T3, VEC), cache=True)
+def riccati(phi, second_order, p, tau, mu, Xs, U, JX, JU, CX, CU, HZ, wg, G0, GZ, VxN, VxxN,
+            KFF, KFB, dV):
+    """Backward Riccati sweep of iLQR / DDP for the Euler map ``x+ = x + tau phi``.
+
+    With ``A = I + tau X(i)``, ``B = tau U(i)`` (eq. (36)) and the stage cost
+    ``l = tau F``:
+
+        Q_x = l_x + A^T V_x',   Q_u = l_u + B^T V_x',
+        Q_xx = l_xx + A^T V_xx' A,  Q_ux = l_ux + B^T V_xx' A,  Q_uu = l_uu + B^T V_xx' B,
+
+    plus, when ``second_order`` (DDP), the Hessian of ``tau V_x'. phi`` by
+    differences. The Levenberg–Marquardt term ``mu tau I`` is added to
+    ``Q_uu`` (``mu`` times the L2(0, tf) metric of the controls) and
+    ``k = -Q~_uu^-1 Q_u``, ``K = -Q~_uu^-1 Q_ux`` written to ``KFF, KFB``;
+    ``V`` is updated with the unregularised ``Q_uu`` (Tassa et al. 2012).
+    ``dV = [sum k.Q_u, sum k^T Q_uu k / 2]``: the model change of a step
+    ``alpha`` is ``alpha dV[0] + alpha^2 dV[1]``. Returns -1, or the step at
+    which ``Q~_uu`` is not positive definite (then raise ``mu``).
+    """
+    N, m = U.shape
+    n = Xs.shape[1]
+    nv = n + m
+    Vx = VxN.copy()
+    Vxx = VxxN.copy()
+    A = np.empty((n, n))
+    B = np.empty((n, m))
+    VA = np.empty((n, n))
+    VB = np.empty((n, m))
+    Qx = np.empty(n)
+    Qu = np.empty(m)
+    Qxx = np.empty((n, n))
+    Qux = np.empty((m, n))
+    Quu = np.empty((m, m))
+    S = np.empty((m, m))
+    L = np.zeros((m, m))
+    H = np.empty((nv, nv))
+    k = np.empty(m)
+    Kg = np.empty((m, n))
+    col = np.empty(m)
+    Quk = np.empty(m)       # Q_uu k
+    QK = np.empty((m, n))   # Q_uu K
+    z = np.empty(nv)
+    p = p.copy()
+    if second_order:
+        ia, ib, ha, hb, vals = _stencil_arrays(nv)
+    else:
+        ia, ib, ha, hb, vals = _stencil_arrays(0)
+    dV[0] = 0.0
+    dV[1] = 0.0
+    for i in range(N - 1, -1, -1):
+        H[:, :] = HZ[i]
+        if second_order:
+            z[:n] = Xs[i]
+            z[n:] = U[i]
+            _stencil(z, _H_HESS, ia, ib, ha, hb)
+            _values_w_phi(phi, Vx, z, n, i * tau, p, ia, ib, ha, hb, vals)
+            _add_hessian(vals, ha, nv, tau, H)
+        for r in range(n):
+            for c in range(n):
+                A[r, c] = tau * JX[i, r, c]
+            A[r, r] += 1.0
+            for c in range(m):
+                B[r, c] = tau * JU[i, r, c]
+        for c in range(n):
+            acc = tau * CX[i, c]
+            for r in range(n):
+                acc += A[r, c] * Vx[r]
+            Qx[c] = acc
+        for c in range(m):
+            acc = tau * CU[i, c]
+            for r in range(n):
+                acc += B[r, c] * Vx[r]
+            Qu[c] = acc
+        VA[:, :] = 0.0
+        VB[:, :] = 0.0
+        for r in range(n):
+            for s in range(n):
+                v = Vxx[r, s]
+                for c in range(n):
+                    VA[r, c] += v * A[s, c]
+                for c in range(m):
+                    VB[r, c] += v * B[s, c]
+        Qxx[:, :] = H[:n, :n]
+        Qux[:, :] = H[n:, :n]
+        Quu[:, :] = H[n:, n:]
+        for s in range(n):
+            for r in range(n):
+                a = A[s, r]
+                for c in range(n):
+                    Qxx[r, c] += a * VA[s, c]
+            for r in range(m):
+                bb = B[s, r]
+                for c in range(n):
+                    Qux[r, c] += bb * VA[s, c]
+                for c in range(m):
+                    Quu[r, c] += bb * VB[s, c]
+        for attempt in range(2):
+            ok = _solve_step(Qu, Qux, Quu, mu * tau, S, L, k, Kg, col)
+            # an inequality that is inactive now but that the step would violate enters
+            # the model with its Gauss-Newton penalty term (predicted active set), once;
+            # with no curvature yet (not PD) the step would go along -Q_u without bound
+            if not ok:
+                for r in range(m):
+                    k[r] = -Qu[r]
+            if attempt == 1 or not _predicted_active(G0[i], GZ[i], wg, tau, k, not ok, n,
+                                                     Qx, Qu, Qxx, Qux, Quu):
+                break
+        if not ok:
+            return i
+        for r in range(m):
+            acc = 0.0
+            for c in range(m):
+                acc += Quu[r, c] * k[c]
+            Quk[r] = acc
+            for c in range(n):
+                acc = 0.0
+                for s in range(m):
+                    acc += Quu[r, s] * Kg[s, c]
+                QK[r, c] = acc
+        for r in range(m):
+            dV[0] += k[r] * Qu[r]
+            dV[1] += 0.5 * k[r] * Quk[r]
+        # V_x = Q_x + K^T Q_uu k + K^T Q_u + Q_ux^T k
+        for c in range(n):
+            acc = Qx[c]
+            for r in range(m):
+                acc += Kg[r, c] * (Quk[r] + Qu[r]) + Qux[r, c] * k[r]
+            Vx[c] = acc
+        # V_xx = Q_xx + K^T Q_uu K + K^T Q_ux + Q_ux^T K, symmetrised
+        for a in range(n):
+            for c in range(n):
+                acc = Qxx[a, c]
+                for r in range(m):
+                    acc += Kg[r, a] * (QK[r, c] + Qux[r, c]) + Qux[r, a] * Kg[r, c]
+                Vxx[a, c] = acc
+        for a in range(n):
+            for c in range(a):
+                v = 0.5 * (Vxx[a, c] + Vxx[c, a])
+                Vxx[a, c] = v
+                Vxx[c, a] = v
+        KFF[i] = k
+        KFB[i] = Kg
+        if not (_finite(Vx) and _finite(Vxx)):
+            return i
+    return -1
+
+
+@njit(int64(VECTOR_FN, VEC, VEC, float64, float64, MAT, MAT, MAT, _T3, MAT, MAT), cache=True)
+def rollout(phi, p, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw):
+    """Closed-loop forward pass ``u(i) = ubar(i) + alpha k(i) + K(i) (x(i) - xbar(i))``,
+    ``x(i+1) = x(i) + tau phi(x(i), u(i), t_i)``. Writes ``Unew`` (and the states
+    ``Xw``); returns -1, or the first step with a non-finite state."""
+    N, m = Ubar.shape
+    n = x0.size
+    p = p.copy()
+    Xw[0] = x0
+    for i in range(N):
+        for j in range(m):
+            acc = Ubar[i, j] + alpha * KFF[i, j]
+            for r in range(n):
+                acc += KFB[i, j, r] * (Xw[i, r] - Xbar[i, r])
+            Unew[i, j] = acc
+        d = phi(Xw[i], Unew[i], i * tau, p)
+        if d.size != n:
+            raise ValueError("dynamics returned an array of the wrong length")
+        for r in range(n):
+            Xw[i + 1, r] = Xw[i, r] + tau * d[r]
+        if not (_finite(Unew[i]) and _finite(Xw[i + 1])):
+            return i
+    return -1
+
+
+@njit(float64(float64, _T3, _T3, MAT, _T3, MAT), cache=True)
+def slope(tau, JX, JU, KFF, KFB, G):
+    """``dJ/dalpha`` at ``alpha = 0`` of the closed-loop rollout: ``sum_i G(i) . du(i)``
+    with ``du(i) = k(i) + K(i) dx(i)``, ``dx(i+1) = dx(i) + tau (X(i) dx(i) + U(i) du(i))``
+    (the linearised map of eq. (36)), ``G`` the adjoint gradient."""
+    N, n, m = JU.shape
+    dx = np.zeros(n)
+    dxn = np.empty(n)
+    du = np.empty(m)
+    D = 0.0
+    for i in range(N):
+        for j in range(m):
+            acc = KFF[i, j]
+            for r in range(n):
+                acc += KFB[i, j, r] * dx[r]
+            du[j] = acc
+            D += G[i, j] * acc
+        for r in range(n):
+            acc = 0.0
+            for c in range(n):
+                acc += JX[i, r, c] * dx[c]
+            for c in range(m):
+                acc += JU[i, r, c] * du[c]
+            dxn[r] = dx[r] + tau * acc
+        dx[:] = dxn
+    return D

@@ -1,0 +1,337 @@
+"""A second-order backward sweep on the paper's Jacobians: iLQR and DDP (beyond the paper).
+
+The backward-in-time recursion of Sec. III carries the *first* derivative of
+the cost back along the trajectory. Carrying a quadratic model of the cost-to-go
+instead, on the same basic Jacobians ``X(i), U(i)`` of eq. (36), gives a
+backward **Riccati** sweep and Newton-type steps: the iterative linear-quadratic
+regulator (iLQR; Li & Todorov 2004, Tassa, Erez & Todorov 2012), and with the
+second derivatives of the dynamics, differential dynamic programming (DDP;
+Mayne 1966, Jacobson & Mayne 1970).
+
+Scope: Adams order ``k = 1``, the explicit Euler map
+``x(i+1) = x(i) + tau phi(x(i), u(i), t_i)`` with the cost state of eq. (11),
+so ``J = sum_i tau F(x(i), u(i), t_i) + Phi(x(N))`` (eqs. (8), (9), (12)).
+For ``k > 1`` the Riccati sweep would run over the extended state of eq. (17)
+(``nk`` states) and through the RK4 start-up steps; that is not done here.
+
+One iteration
+-------------
+1. Linearise along the current trajectory: ``A(i) = I + tau X(i)``,
+   ``B(i) = tau U(i)`` (eq. (36), the adjoint's own finite-difference or
+   analytic columns), the gradient of ``tau F``, and a quadratic model of the
+   stage cost: the Hessian of the plain running cost ``F0`` by finite
+   differences, the penalties of eq. (8) by their Gauss–Newton terms
+   ``K_h h^2 -> 2 K_h h_z h_z^T`` and ``K_g g^2 H+(g) -> 2 K_g g_z g_z^T`` on the
+   active ``g >= 0``; the terminal cost ``Phi0`` by differences and
+   ``K_b b^2 -> 2 K_b b_x b_x^T``.
+2. Backward Riccati sweep (``_ilqr_kernels.riccati``) with the
+   Levenberg–Marquardt term ``mu tau I`` on ``Q_uu``: feed-forward ``k(i)`` and
+   feedback ``K(i)``. ``"ilqr"`` drops the second derivatives of the
+   dynamics (Gauss–Newton on the discrete map); ``"ddp"`` adds
+   ``tau sum_r V_x,r(i+1) phi_r,zz`` by finite differences
+   (``O((n+m)^2)`` extra dynamics calls per step: worth it when the curvature
+   sits in the dynamics, e.g. a cost that is linear in the final state).
+3. Forward line search on the true nonlinear rollout: closed loop
+   ``u(i) = ubar(i) + alpha k(i) + K(i) (x(i) - xbar(i))``, ``alpha = 1, 1/2, ...``,
+   the cost from :meth:`Discretization.trajectory`; accept when the cost drops
+   by at least ``armijo`` times the model's predicted drop.
+4. ``mu`` adapts as in Tassa et al.: shrunk after an accepted step (to 0
+   below ``mu_min``), grown when ``Q~_uu`` is not positive definite or no
+   ``alpha`` is accepted.
+
+With ``mu = 0`` on a linear–quadratic problem the first step is the exact
+discrete optimum (the Riccati solution).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import _ilqr_kernels as IK
+from . import _kernels
+from .discrete import Discretization, NonFiniteError
+from .result import OptimizeResult, progress_bar
+
+__all__ = ["ilqr", "ddp"]
+
+_MODES = {"forward": _kernels.FORWARD, "central": _kernels.CENTRAL,
+          "analytic": _kernels.ANALYTIC}
+_HIST = ("cost", "grad_norm", "eta", "beta", "time", "accepted", "reg")
+
+
+def ilqr(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callback=None,
+         progress: bool = False, **options) -> OptimizeResult:
+    """Minimise ``disc.cost`` by iLQR: Gauss–Newton Riccati sweeps (dynamics second
+    derivatives dropped), Levenberg–Marquardt regularisation, line search.
+
+    Parameters
+    ----------
+    disc : Discretization
+        Must have ``order = 1`` (explicit Euler); raises ``ValueError`` otherwise.
+    u0 : array (N, n_u)
+        Initial control.
+    max_iter : int
+        Number of iterations (backward sweep + line search; a rejected line
+        search counts as one).
+    tol : float
+        Converged when, with ``mu <= mu_min``, the decrease the quadratic model
+        predicts for the full step is at most ``tol |J|``.
+    callback : callable(iteration, u, cost, grad_norm) -> bool, optional
+        Called after every accepted step; return True to stop.
+    progress : bool
+        Show a progress bar.
+    **options
+        ``gtol`` (0: stop when ``|g| <= gtol |g0|``), ``mu0`` (0, initial
+        regularisation), ``mu_min`` (1e-6), ``mu_max`` (1e12), ``mu_factor``
+        (2, Tassa's ``Delta_0``), ``armijo`` (1e-4), ``max_halvings`` (12).
+
+    Returns
+    -------
+    OptimizeResult
+        ``method="ilqr"``; ``history`` has cost, grad_norm (the adjoint's
+        gradient at each iterate, bitwise that of
+        :meth:`Discretization.value_and_gradient`), eta (the accepted line
+        search step ``alpha``, NaN when rejected), beta (NaN), time, accepted
+        and reg (the ``mu`` of that iteration's sweep). ``n_eval`` counts
+        rollouts (cost evaluations); each accepted step adds one linearisation.
+    """
+    return _solve(disc, u0, "ilqr", max_iter, tol, callback, progress, options)
+
+
+def ddp(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callback=None,
+        progress: bool = False, **options) -> OptimizeResult:
+    """As :func:`ilqr`, with the second derivatives of the dynamics in the sweep (DDP).
+
+    ``Q`` gains ``tau sum_r V_x,r(i+1) d2 phi_r / dz2``, by forward second
+    differences of ``V_x(i+1) . phi`` inside the backward sweep. The penalty
+    terms keep their Gauss–Newton form. ``method="ddp"`` in the result.
+    """
+    return _solve(disc, u0, "ddp", max_iter, tol, callback, progress, options)
+
+
+_DEFAULTS = dict(gtol=0.0, mu0=0.0, mu_min=1e-6, mu_max=1e12, mu_factor=2.0, armijo=1e-4,
+                 max_halvings=12)
+
+
+def _options(disc, max_iter, tol, options):
+    if not isinstance(disc, Discretization):
+        raise TypeError(f"disc must be a bptt.Discretization, got {type(disc).__name__}")
+    if disc.order != 1:
+        raise ValueError(
+            f"iLQR/DDP here needs the explicit Euler map, discretize(..., order=1); got "
+            f"order = {disc.order} (the Riccati sweep over the extended Adams state of "
+            f"eq. (17) and the RK4 start-up is not implemented)")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
+        raise ValueError(f"max_iter must be a non-negative integer, got {max_iter!r}")
+    if not (np.isfinite(tol) and tol >= 0):
+        raise ValueError(f"tol must be a finite float >= 0, got {tol!r}")
+    unknown = set(options) - set(_DEFAULTS)
+    if unknown:
+        raise TypeError(f"unexpected keyword arguments for iLQR/DDP: {sorted(unknown)} "
+                        f"(known: {sorted(_DEFAULTS)})")
+    o = dict(_DEFAULTS, **options)
+    for name in ("gtol", "mu0", "mu_min", "mu_max", "armijo"):
+        v = o[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                or not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"{name} must be a finite float >= 0, got {v!r}")
+    if not o["mu_min"] > 0 or not o["mu_max"] > o["mu_min"]:
+        raise ValueError(f"need 0 < mu_min < mu_max, got mu_min={o['mu_min']!r}, "
+                         f"mu_max={o['mu_max']!r}")
+    if not (np.isfinite(o["mu_factor"]) and o["mu_factor"] > 1):
+        raise ValueError(f"mu_factor must be a finite float > 1, got {o['mu_factor']!r}")
+    if not o["armijo"] < 1:
+        raise ValueError(f"armijo must be in [0, 1), got {o['armijo']!r}")
+    mh = o["max_halvings"]
+    if isinstance(mh, bool) or not isinstance(mh, (int, np.integer)) or mh < 0:
+        raise ValueError(f"max_halvings must be a non-negative integer, got {mh!r}")
+    return o
+
+
+class _Model:
+    """Linearisation of the discrete map along one trajectory, and the Riccati sweep on it."""
+
+    def __init__(self, disc, second_order):
+        pr = disc.problem
+        N, n, m = disc.N, disc.n_x, disc.n_u
+        self.disc, self.second_order = disc, int(second_order)
+        self.fns = pr.functions()            # phi, F0, g, h, Phi0, b, jac
+        self.w = (pr.inequality_weight, pr.equality_weight, pr.final_weight)
+        self.p, self.tau = pr.params, disc.tau
+        self.mode = _MODES[disc.jacobian]
+        self.has_F0 = int(pr.running_cost is not None)
+        self.has_Phi0 = int(pr.terminal_cost is not None)
+        self.JX, self.JU = np.empty((N, n, n)), np.empty((N, n, m))
+        self.CX, self.CU = np.empty((N, n)), np.empty((N, m))
+        self.HZ = np.empty((N, n + m, n + m))
+        self.G0, self.GZ = np.zeros((N, pr.n_g)), np.zeros((N, pr.n_g, n + m))
+        self.Vxx = np.empty((n, n))
+        self.KFF, self.KFB = np.empty((N, m)), np.empty((N, m, n))
+        self.dV = np.empty(2)
+        self.G = np.empty((N, m))
+
+    def linearize(self, tr):
+        """Jacobians, Hessians and the adjoint gradient at trajectory ``tr``; False if non-finite."""
+        phi, F0, g, h, Phi0, b, jac = self.fns
+        wg, wh, wb = self.w
+        st = IK.linearize(_kernels.point_jacobian, phi, F0, g, h, Phi0, b, jac, wg, wh, self.p,
+                          self.mode, self.has_F0, self.tau, tr.x, tr.u, tr.f, tr.fc, self.JX,
+                          self.JU, self.CX, self.CU, self.HZ, self.G0, self.GZ)
+        if st >= 0:
+            return False
+        xN = tr.x[-1].copy()
+        self.Vx = self.disc.terminal_gradient(xN)
+        if IK.terminal_hessian(Phi0, b, wb, self.p, self.has_Phi0, xN, self.Vxx) >= 0:
+            return False
+        if IK.adjoint_gradient(self.Vx, self.tau, self.JX, self.JU, self.CX, self.CU,
+                               self.G) >= 0:
+            return False
+        self.tr = tr
+        return True
+
+    def sweep(self, mu):
+        """Riccati sweep with regularisation ``mu``; True if every ``Q~_uu`` was positive definite."""
+        tr = self.tr
+        st = IK.riccati(self.fns[0], self.second_order, self.p, self.tau, float(mu), tr.x,
+                        tr.u, self.JX, self.JU, self.CX, self.CU, self.HZ, self.w[0], self.G0,
+                        self.GZ, self.Vx, self.Vxx, self.KFF, self.KFB, self.dV)
+        return st < 0
+
+    def slope(self):
+        """dJ/dalpha of the closed-loop step at alpha = 0 (Armijo's reference)."""
+        return IK.slope(self.tau, self.JX, self.JU, self.KFF, self.KFB, self.G)
+
+    def rollout(self, alpha, U, X):
+        tr = self.tr
+        return IK.rollout(self.fns[0], self.p, tr.x[0].copy(), self.tau, float(alpha), tr.u,
+                          tr.x, self.KFF, self.KFB, U, X) < 0
+
+
+class _Mu:
+    """Levenberg–Marquardt parameter with Tassa et al.'s (2012) growing factor."""
+
+    def __init__(self, mu0, mu_min, mu_max, factor):
+        self.mu, self.min, self.max, self.f0, self.delta = float(mu0), mu_min, mu_max, factor, 1.0
+
+    def increase(self, floor=0.0):
+        self.delta = max(self.f0, self.delta * self.f0)
+        self.mu = max(self.min, floor, self.mu * self.delta)
+        return self.mu <= self.max
+
+    def decrease(self):
+        self.delta = min(1.0 / self.f0, self.delta / self.f0)
+        self.mu = self.mu * self.delta if self.mu * self.delta > self.min else 0.0
+
+
+def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
+    o = _options(disc, max_iter, tol, options)
+    u = disc.check_u(u0).copy()
+    try:
+        tr = disc.trajectory(u)
+    except NonFiniteError as exc:
+        raise NonFiniteError(f"u0 gives a non-finite cost: {exc}") from exc
+    t0 = time.perf_counter()
+    model = _Model(disc, method == "ddp")
+    if not model.linearize(tr):
+        raise NonFiniteError("u0 gives non-finite Jacobians or Hessians")
+    J, n_eval = tr.cost, 1
+    gn = g0 = float(np.linalg.norm(model.G))
+    mu = _Mu(o["mu0"], o["mu_min"], o["mu_max"], o["mu_factor"])
+    rows = [(J, gn, np.nan, np.nan, 0.0, True, mu.mu)]
+    U_try, X_try = np.empty_like(u), np.empty_like(tr.x)
+    alphas = 0.5 ** np.arange(o["max_halvings"] + 1)
+    bar = progress_bar(progress, max_iter, method)
+    status, message, it = "max_iter", f"reached max_iter = {max_iter}", 0
+
+    def mu_floor():
+        # when mu has to grow, start where the gradient part of the step, G / (mu tau), moves
+        # no control by more than max(1, |u|_max): with no curvature in some direction the
+        # step there is set by mu alone
+        return np.max(np.abs(model.G)) / (disc.tau * max(1.0, np.max(np.abs(model.tr.u))))
+
+    def regularised_sweep():
+        while not model.sweep(mu.mu):
+            if not mu.increase(mu_floor()):
+                return False
+        return True
+
+    def stop_test(it):
+        """Before a step: converged if the model predicts (almost) nothing more."""
+        if gn == 0.0:
+            return f"converged: the gradient is exactly zero after {it} iterations"
+        if o["gtol"] > 0 and gn <= o["gtol"] * g0:
+            return f"converged: |g| <= {o['gtol']:g} |g0| after {it} iterations"
+        pred = -(model.dV[0] + model.dV[1])
+        if mu.mu <= o["mu_min"] and pred <= tol * abs(J):
+            return (f"converged: predicted decrease {pred:.3g} <= {tol:g} |J| after {it} "
+                    f"iterations")
+        return None
+
+    swept = regularised_sweep()
+    for it in range(1, max_iter + 1):
+        if not swept:
+            status, message = "no_progress", (
+                f"stopped after {it - 1} iterations: Q_uu not positive definite up to "
+                f"mu = {o['mu_max']:g}")
+            it -= 1
+            break
+        stop = stop_test(it - 1)
+        if stop:
+            status, message, it = "converged", stop, it - 1
+            break
+        mu_used = mu.mu
+        accepted = None
+        slope = model.slope()
+        for alpha in alphas if slope < 0.0 else ():
+            if not model.rollout(alpha, U_try, X_try):
+                continue
+            n_eval += 1
+            try:
+                tr_new = disc.trajectory(U_try.copy())
+            except NonFiniteError:
+                continue
+            if tr_new.cost < J and tr_new.cost - J <= o["armijo"] * alpha * slope:
+                accepted = alpha
+                break
+        bar.update(1)
+        if accepted is not None and not model.linearize(tr_new):
+            # finite cost but non-finite derivatives there: reject the step
+            accepted = None
+            if not model.linearize(tr):
+                status, message = "diverged", (
+                    f"diverged at iteration {it}: the derivatives became non-finite")
+                rows.append((J, np.nan, np.nan, np.nan, time.perf_counter() - t0, False,
+                             mu_used))
+                break
+        if accepted is None:
+            rows.append((J, gn, np.nan, np.nan, time.perf_counter() - t0, False, mu_used))
+            if not mu.increase(mu_floor()):
+                status, message = "no_progress", (
+                    f"stopped at iteration {it}: no step decreased the cost up to "
+                    f"mu = {o['mu_max']:g} (|g| = {gn:.3g})")
+                break
+            swept = regularised_sweep()
+            continue
+        tr, J = tr_new, tr_new.cost
+        gn = float(np.linalg.norm(model.G))
+        rows.append((J, gn, accepted, np.nan, time.perf_counter() - t0, True, mu_used))
+        bar.set_postfix(J=f"{J:.10g}", refresh=False)
+        mu.decrease()
+        if callback is not None and callback(it, tr.u.copy(), J, gn):
+            status, message = "callback", f"stopped by callback at iteration {it}"
+            break
+        swept = regularised_sweep()
+    else:
+        if swept:
+            stop = stop_test(max_iter)
+            if stop:
+                status, message = "converged", stop
+    bar.close()
+    hist = {k: np.array(c, dtype=bool if k == "accepted" else float)
+            for k, c in zip(_HIST, zip(*rows))}
+    return OptimizeResult(u=tr.u.copy(), states=tr.x.copy(), cost=float(tr.cost),
+                          success=status in ("converged", "max_iter", "callback"),
+                          status=status, message=message, n_iter=it, n_eval=n_eval,
+                          method=method, history=hist, eta0=float("nan"))
