@@ -752,10 +752,17 @@ def translate(fn, active):
 
 
 def source_digest(sources):
+    """Digest of the model functions' syntax trees (docstrings, comments and layout
+    excluded, so that only a change of the code makes jacobian.py stale)."""
     h = hashlib.sha256()
     for k in sorted(sources):
+        tree = ast.parse(textwrap.dedent(sources[k]))
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if isinstance(body, list) and body and _is_docstring(body[0]):
+                node.body = body[1:] or [ast.Pass()]
         h.update(k.encode())
-        h.update(sources[k].encode())
+        h.update(ast.dump(tree).encode())
     return h.hexdigest()[:16]
 
 

@@ -1,5 +1,10 @@
 """Shared numba pieces of the 10-DOF and 7-DOF models: steering signal, corner
-kinematics and tyre, wheel spin, differential logic and actuators."""
+kinematics and tyre, wheel spin, differential logic and actuators.
+
+The exact Jacobian :mod:`bptt.vehicle.jacobian` is generated from this source by
+``python -m bptt.vehicle._adgen``; run it after changing a model function (the
+tests fail until then).  Keep to the generator's language (see that module).
+"""
 
 import numpy as np
 from numba import njit

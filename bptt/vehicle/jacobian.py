@@ -41,7 +41,7 @@ SOURCES = (
     'bptt.vehicle.tyre.mf52',
     'bptt.vehicle.tyre.tyre_side',
 )
-SOURCE_DIGEST = "adc66419cbb3e502"
+SOURCE_DIGEST = "f84896d9ee0f378b"
 
 
 @njit(cache=True, fastmath=False)

@@ -16,6 +16,10 @@ States (units in :data:`STATE_UNITS`):
   17 dT             torque-transfer actuator state T_rr - T_rl, N m
 Controls: u[0] rear-steer command, u[1] torque-transfer command, in the units of
 the scale factors p[P_SDR] (rad/unit) and p[P_SDT] (N m/unit).
+
+The exact Jacobian :mod:`bptt.vehicle.jacobian` is generated from this source by
+``python -m bptt.vehicle._adgen``; run it after changing a model function (the
+tests fail until then).  Keep to the generator's language (see that module).
 """
 
 import numpy as np

@@ -7,6 +7,10 @@ using the tyre forces being computed), with the sprung roll moment shared by the
 front/rear roll stiffnesses (roll axis at the ground, as in the 10-DOF model).
 States: U, V, r, omega_fl..rr, psi, X, Y, delta_r, dT (12); U, V are the
 velocity of the ground point under the sprung CG in the yaw frame.
+
+The exact Jacobian :mod:`bptt.vehicle.jacobian` is generated from this source by
+``python -m bptt.vehicle._adgen``; run it after changing a model function (the
+tests fail until then).  Keep to the generator's language (see that module).
 """
 
 import numpy as np

@@ -5,6 +5,10 @@ ISO-W signs: x forward, y left, z up, Fz > 0.  kappa > 0 when driving,
 scales the friction coefficients (lambda_mux = lambda_muy = mu) and the vertical
 shifts that are proportional to them; the cornering stiffness is scaled by
 ``lam_ky`` (lambda_Kya) only.
+
+The exact Jacobian :mod:`bptt.vehicle.jacobian` is generated from this source by
+``python -m bptt.vehicle._adgen``; run it after changing a model function (the
+tests fail until then).  Keep to the generator's language (see that module).
 """
 
 import numpy as np
