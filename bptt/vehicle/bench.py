@@ -14,9 +14,9 @@ import numpy as np
 from numba import njit
 
 from . import layout as L
+from .jacobian import jac7, jac10
 from .model7 import rhs7
 from .model10 import rhs10
-from .jacobian import jac7, jac10
 from .params import VehicleParams
 from .sim import initial_state, initial_state7, make_params, make_problem
 
