@@ -1,6 +1,6 @@
 """Record rhs10/rhs7 values of the committed model into vehicle_rhs_fixture.npz.
 
-The committed fixture was recorded from the model of commit bdc3557 (before the
+The committed fixture was recorded from the model of commit 869ac58 (before the
 exact Jacobians).  Run once (``python tests/data/make_vehicle_rhs_fixture.py``) from the model the
 stored results were computed with; ``tests/test_vehicle_jacobian.py`` then checks
 that the right-hand sides stay bitwise identical.  The parameter arrays are not
