@@ -9,8 +9,8 @@ length of what they return, so :class:`bptt.Problem` checks the rest once:
    non-contiguous view (``M[:, 0]``), a float32/int64 array, ``return 0``,
    an explicit ``float64[:]`` signature or a wrong number of arguments ends
    here, in one sentence naming the callable and the expected signature.
-2. *Probe* (:func:`probe`): each callable runs at ``x0, u = 0`` and
-   ``t = 0, tf/2, tf`` on copies of its arguments, compiled once more with
+2. *Probe* (:func:`probe`): each callable runs at ``x0`` with ``u = 0, t = 0``
+   and ``u = 0.1, t = tf/2, tf`` on copies of its arguments, compiled once more with
    ``boundscheck=True``; a changed copy (a write into ``x``, ``u`` or ``p``)
    or an out-of-range index is an error naming the argument and the index.
    Reads past the end made inside functions the callable calls (which the
@@ -50,8 +50,11 @@ ROLES = {
     "dynamics_jacobian": (VEC4, sig.MAT, "J(x, u, t, p) -> float64[:, ::1] of shape "
                                          "(n_x, n_x + n_u)"),
 }
-_ARGS_TEXT = "x, u, p C-contiguous float64 arrays and t a float64"
+_ARGS_TEXT = {4: "x, u, p C-contiguous float64 arrays and t a float64",
+              2: "x, p C-contiguous float64 arrays"}
 
+#: the controls of the probe: u = 0 at t = 0 (where the outputs must be finite), else 0.1
+PROBE_U = (0.0, 0.1)
 #: padding around each argument in the probe (entries on each side)
 PAD = 32
 #: longest extension of an argument tried to locate an index the bounds check tripped on
@@ -62,7 +65,7 @@ _MODES = {"forward": K.FORWARD, "central": K.CENTRAL, "analytic": K.ANALYTIC}
 
 # ---------------------------------------------------------------- 1. types
 def _expected(name):
-    return f"{name} must be a numba function {ROLES[name][2]} ({_ARGS_TEXT})"
+    return f"{name} must be a numba function {ROLES[name][2]} ({_ARGS_TEXT[len(ROLES[name][0])]})"
 
 
 def _first_line(exc):
@@ -191,7 +194,7 @@ class Probe:
         self.tf = tf
 
     def _where(self, t):
-        return f"at the probe point x = x0, u = 0, t = {t:g}"
+        return f"at the probe point x = x0, u = {PROBE_U[t > 0]:g}, t = {t:g}"
 
     def run(self, fn, name, args, t):
         """Call ``fn`` (and its bounds-checked copy) at ``args``; return its output.
@@ -291,7 +294,6 @@ def probe(problem):
     every point must give the same output lengths (ValueError)."""
     pr = problem
     pb = Probe(pr.n_x, pr.n_u, pr.params.size, pr.tf)
-    u0 = np.zeros(pr.n_u)
     times = (0.0, 0.5 * pr.tf, pr.tf)
     lengths = {"dynamics": pr.n_x}
     for name in ("dynamics", "running_cost", "inequality", "equality", "dynamics_jacobian",
@@ -301,7 +303,8 @@ def probe(problem):
             continue
         two = len(ROLES[name][0]) == 2
         for t in (times[:1] if two else times):
-            args = (pr.x0, pr.params) if two else (pr.x0, u0, t, pr.params)
+            args = (pr.x0, pr.params) if two else (pr.x0, np.full(pr.n_u, PROBE_U[t > 0]), t,
+                                                    pr.params)
             kind, out = pb.run(fn, name, args, t)
             if kind == "raised":
                 if t == 0.0:

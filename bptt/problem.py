@@ -93,10 +93,10 @@ class Problem:
     All callables must be ``@numba.njit`` functions taking C-contiguous
     float64 arrays (and ``t`` a float64) and returning a float64 or a fresh
     C-contiguous float64 array. They are checked here (:mod:`bptt._checks`):
-    their numba return types, then a probe run at ``x0``, ``u = 0`` and
-    ``t = 0, tf/2, tf`` with bounds checking, which must give finite values at
-    ``t = 0``, the same output lengths everywhere, no out-of-range index and
-    no write into ``x``, ``u`` or ``p``. The kernels check every output length
+    their numba return types, then a probe run at ``x0`` with ``u = 0, t = 0``
+    and ``u = 0.1, t = tf/2, tf``, with bounds checking, which must give finite
+    values at ``t = 0``, the same output lengths everywhere, no out-of-range
+    index and no write into ``x``, ``u`` or ``p``. The kernels check every output length
     at every call and give the callables a private copy of ``p``.
     """
 

@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
+import bptt
 from bptt import vehicle as v
 from bptt.vehicle import layout as L
+from bptt.vehicle.sim import StepStabilityWarning
 
 G = 9.81
 VP = v.VehicleParams()
@@ -19,6 +21,13 @@ HOLD = VP.replace(speed_hold_gain=3000.0)     # "driver" holding 22 m/s
     ("a_s", 3.0, "a_s must be < wheelbase"),
     ("Ixz", 1e4, "Ixz must satisfy"),
     ("R_wheel", float("nan"), "R_wheel must be a finite number"),
+    # physically meaningful bounds (issue 8): a 10 kg body passed "> 0" and blew up
+    ("m_s", 10.0, r"m_s must be in \[300, 4000\] kg for a passenger car, got 10"),
+    ("g", 1.62, r"g must be in \[9.7, 10\]"),
+    ("Iyy", 200.0, r"pitch_index = 0.073 is outside \[0.6, 1.4\]"),
+    ("c_damper_front", 300.0, r"ride_damping = 0.0457 is outside \[0.15, 1.2\]"),
+    ("m_u_front", 120.0, r"unsprung_share = 0.331 is outside \[0, 0.3\]"),
+    ("h_s", 1.2, r"stability_factor = 0.625 is outside \[1, 3\]"),
 ])
 def test_params_validation(name, value, msg):
     with pytest.raises(ValueError, match=msg):
@@ -26,8 +35,9 @@ def test_params_validation(name, value, msg):
 
 
 def test_to_array_validation():
-    with pytest.raises(ValueError, match="mu must be > 0"):
-        VP.to_array(mu=0.0)
+    for mu in (0.0, -0.5, 1.6, float("nan")):
+        with pytest.raises(ValueError, match=r"mu must be in \(0, 1.5\]"):
+            VP.to_array(mu=mu)
     with pytest.raises(ValueError, match="actuators must be one of"):
         VP.to_array(actuators="AWD")
     with pytest.raises(ValueError, match="dt"):
@@ -208,7 +218,10 @@ def test_tvd_ratio_limit_and_alsd_direction():
     N = 1000
     # large transfer on a wet road: the receiving wheel spins up to the limit
     up = np.full((N, 2), [0.0, 1.5])
-    r = v.simulate(lambda t: 0.0, tf=3.0, mu=0.6, actuators="TVD", controls=up)
+    # at the limit the gate makes the receiving wheel's spin mode stiff: Euler at 3 ms is
+    # beyond its stability limit there (a bounded chatter, measured below the limit)
+    with pytest.warns(StepStabilityWarning, match="order 1"):
+        r = v.simulate(lambda t: 0.0, tf=3.0, mu=0.6, actuators="TVD", controls=up)
     om = r.omega[:, 2:]
     ratio = om.max(axis=1) / om.min(axis=1)
     assert ratio.max() > 1.1                       # the limit is actually reached
@@ -221,14 +234,32 @@ def test_tvd_ratio_limit_and_alsd_direction():
     assert np.all(a.dT_eff[faster_right] <= a.p[L.P_TEPS] / 10)   # blend leak bound
 
 
-def test_config_none_ignores_controls():
+def test_controls_without_actuators_raise():
+    """Non-zero controls with actuators="none" used to be silently ignored."""
     uc = np.full((500, 2), [2.0, 2.0])
-    a = v.simulate(lambda t: 0.02, tf=1.5, controls=uc)
+    for u in (uc, uc * [1.0, 0.0], uc * [0.0, 1.0]):
+        with pytest.raises(ValueError, match=r"controls are non-zero, but actuators='none' "
+                                             r"has no actuator and would ignore them"):
+            v.simulate(lambda t: 0.02, tf=1.5, controls=u)
+    # zeros are accepted and equal no controls; an actuator follows its own channel
+    a = v.simulate(lambda t: 0.02, tf=1.5, controls=np.zeros((500, 2)))
     b = v.simulate(lambda t: 0.02, tf=1.5)
     np.testing.assert_array_equal(a.x, b.x)
     c = v.simulate(lambda t: 0.02, tf=1.5, actuators="ARS", controls=uc)
     assert c.delta_r[-1] == pytest.approx(np.radians(2.0), rel=1e-3)   # 25 ms lag settled
     assert np.all(c.dT == 0)
+
+
+@pytest.mark.parametrize("U0", [0.0, -3.0, 70.5, float("inf")])
+def test_initial_speed_out_of_range(U0):
+    with pytest.raises(ValueError, match=r"U0 must be in \(0, 70\] m/s"):
+        v.simulate(lambda t: 0.0, tf=0.3, U0=U0)
+
+
+@pytest.mark.parametrize("mu", [0.0, 1.51, -1.0])
+def test_friction_out_of_range(mu):
+    with pytest.raises(ValueError, match=r"mu must be in \(0, 1.5\]"):
+        v.simulate(lambda t: 0.0, tf=0.3, mu=mu)
 
 
 # ------------------------------------------------------------------ Euler stability
@@ -278,24 +309,21 @@ def _track_cost(x, u, t, p):
 
 
 def _tracking_disc(N=300, tf=0.9, jacobian="forward"):
-    bptt = pytest.importorskip("bptt")
-    if not hasattr(bptt, "discretize"):
-        pytest.skip("core package not available")
     prob, N = v.make_problem(lambda t: np.radians(1.0) * min(t / 0.3, 1.0), tf=tf, dt=tf / N,
                              actuators="ARS+TVD", running_cost=_track_cost)
-    return bptt, bptt.discretize(prob, N, order=1, jacobian=jacobian)
+    return bptt.discretize(prob, N, order=1, jacobian=jacobian)
 
 
 @pytest.mark.parametrize("jacobian,tol", [("central", 1e-5), ("forward", 1e-4)])
 def test_gradient_matches_central_differences(jacobian, tol):
-    bptt, disc = _tracking_disc(jacobian=jacobian)
+    disc = _tracking_disc(jacobian=jacobian)
     rng = np.random.default_rng(0)
-    u = 0.3 * rng.standard_normal((disc.N if hasattr(disc, "N") else 300, 2))
+    u = 0.3 * rng.standard_normal((disc.N, 2))
     g = disc.gradient(u)
     d = rng.standard_normal(u.shape)
     h = 1e-5      # the FD truncation error of the cost itself is ~1e-5 at h = 1e-4
     fd = (disc.cost(u + h * d) - disc.cost(u - h * d)) / (2 * h)
-    print(jacobian, "directional rel. error", abs(np.sum(g * d) - fd) / abs(fd))
+    assert abs(fd) > 1e-3 * np.abs(g).sum()        # a direction the cost really moves along
     assert np.sum(g * d) == pytest.approx(fd, rel=tol)
     # a few single entries as well
     for (i, j) in [(10, 0), (150, 1), (280, 0)]:
@@ -306,8 +334,8 @@ def test_gradient_matches_central_differences(jacobian, tol):
 
 
 def test_dai_yuan_reduces_tracking_cost():
-    bptt, disc = _tracking_disc()
+    disc = _tracking_disc()
     u0 = np.zeros((300, 2))
     res = bptt.minimize(disc, u0, method="dai-yuan", step="supersab", max_iter=20)
-    print("DY 20 iterations: cost", disc.cost(u0), "->", res.cost)
+    assert res.cost == pytest.approx(disc.cost(res.u), rel=1e-12)   # reported = recomputed
     assert res.cost < 0.5 * disc.cost(u0)

@@ -22,7 +22,7 @@ import numpy as np
 from . import layout as L
 
 __all__ = ["TyreMF52", "VehicleParams", "TYRE_SET_A", "TYRE_SET_B", "ACTUATOR_CONFIGS",
-           "actuator_flags"]
+           "actuator_flags", "check_mu", "check_U0", "PHYSICAL_RANGES", "DERIVED_RANGES"]
 
 
 def _f(value, source):
@@ -134,6 +134,84 @@ def actuator_flags(actuators: str, k_tvd: float = 1.25):
     return ars, diff, (k_tvd if key in ("TVD", "ARS+TVD") else k)
 
 
+#: Physically meaningful ranges for a passenger car (closed intervals, SI units): a
+#: VehicleParams outside them is rejected, because the explicit integrators then meet
+#: time constants far below the 3 ms step (a 10 kg body blew up into a division by
+#: zero within 14 steps) or a vehicle the model does not describe.
+PHYSICAL_RANGES = {
+    "m_s": (300.0, 4000.0, "kg"),
+    "m_u_front": (0.0, 150.0, "kg per wheel"),
+    "m_u_rear": (0.0, 150.0, "kg per wheel"),
+    "wheelbase": (1.8, 4.5, "m"),
+    "track_front": (1.0, 2.2, "m"),
+    "track_rear": (1.0, 2.2, "m"),
+    "h_s": (0.2, 1.5, "m"),
+    "h_u": (0.1, 0.8, "m"),
+    "R_wheel": (0.2, 0.5, "m"),
+    "Iw_front": (0.3, 10.0, "kg m^2"),
+    "Iw_rear": (0.3, 10.0, "kg m^2"),
+    "k_spring_front": (5e3, 3e5, "N/m"),
+    "k_spring_rear": (5e3, 3e5, "N/m"),
+    "c_damper_front": (300.0, 2e4, "N s/m"),
+    "c_damper_rear": (300.0, 2e4, "N s/m"),
+    "k_arb_front": (0.0, 3e5, "N m/rad"),
+    "k_arb_rear": (0.0, 3e5, "N m/rad"),
+    "f_roll": (0.0, 0.05, ""),
+    "CdA": (0.0, 3.0, "m^2"),
+    "rho_air": (0.9, 1.4, "kg/m^3"),
+    "g": (9.7, 10.0, "m/s^2"),
+    "tau_actuator": (5e-3, 0.5, "s"),
+    "k_tvd": (1.0, 3.0, ""),
+    "lambda_ky_front": (0.3, 3.0, ""),
+    "lambda_ky_rear": (0.3, 3.0, ""),
+    "speed_hold_target": (0.0, 70.0, "m/s"),
+}
+#: derived quantities of a passenger car: name -> (lo, hi, meaning). Each bounds a mode
+#: of the model: ride frequency and damping (heave/pitch), the dynamic indices
+#: k^2 / (a b) of pitch and yaw (about 1 for cars), the roll radius of gyration per
+#: track, the unsprung share of a corner, and the static stability factor (the model
+#: has no wheel lift-off beyond the Fz smoothing: the car must slide before it rolls).
+DERIVED_RANGES = {
+    "ride_frequency": (0.7, 3.0, "Hz, sqrt(k_spring / sprung corner mass) / 2 pi, each axle"),
+    "ride_damping": (0.15, 1.2, "c_damper / (2 sqrt(k_spring * sprung corner mass)), each axle"),
+    "unsprung_share": (0.0, 0.3, "m_u / sprung corner mass, each axle"),
+    "pitch_index": (0.6, 1.4, "Iyy / (m_s a_s b_s)"),
+    "yaw_index": (0.6, 1.4, "Izz / (m_s a_s b_s)"),
+    "roll_gyration": (0.25, 0.6, "sqrt(Ixx / m_s) / mean track"),
+    "roll_frequency": (0.5, 5.0, "Hz, sqrt(roll stiffness net of m_s g h_s / Ixx) / 2 pi"),
+    "roll_damping": (0.1, 1.5, "roll damping / (2 sqrt(net roll stiffness * Ixx))"),
+    "stability_factor": (1.0, 3.0, "mean track / (2 h_s)"),
+}
+#: road friction coefficient accepted by the models (dry asphalt is about 1.0-1.2)
+MU_RANGE = (0.0, 1.5)
+#: initial speeds the tyre/aero model is meant for, m/s (0 excluded: slips are undefined)
+U0_RANGE = (0.0, 70.0)
+
+
+def check_mu(mu) -> float:
+    """``mu`` as a float in (0, 1.5] (road friction), else ValueError saying why."""
+    try:
+        mu = float(mu)
+    except (TypeError, ValueError):
+        raise ValueError(f"mu must be a number in (0, {MU_RANGE[1]}], got {mu!r}") from None
+    if not (np.isfinite(mu) and MU_RANGE[0] < mu <= MU_RANGE[1]):
+        raise ValueError(f"mu must be in (0, {MU_RANGE[1]}] (road friction: about 1 dry, "
+                         f"0.3-0.6 wet, 0.1 ice), got {mu}")
+    return mu
+
+
+def check_U0(U0) -> float:
+    """``U0`` as a float in (0, 70] m/s, else ValueError saying why."""
+    try:
+        U0 = float(U0)
+    except (TypeError, ValueError):
+        raise ValueError(f"U0 must be a speed in (0, {U0_RANGE[1]:g}] m/s, got {U0!r}") from None
+    if not (np.isfinite(U0) and U0_RANGE[0] < U0 <= U0_RANGE[1]):
+        raise ValueError(f"U0 must be in (0, {U0_RANGE[1]:g}] m/s (a forward speed the tyre "
+                         f"and drag model is meant for; 70 m/s = 252 km/h), got {U0}")
+    return U0
+
+
 @dataclass(frozen=True)
 class VehicleParams:
     """Constants of the 10-DOF / 7-DOF sedan.  Validated on construction.
@@ -226,6 +304,14 @@ class VehicleParams:
             raise ValueError(f"a_s must be < wheelbase ({self.wheelbase}), got {self.a_s}")
         if not self.k_tvd >= 1.0:
             raise ValueError(f"k_tvd must be >= 1, got {self.k_tvd}")
+        for n, (lo, hi, unit) in PHYSICAL_RANGES.items():
+            v = getattr(self, n)
+            if not lo <= v <= hi:
+                raise ValueError(f"{n} must be in [{lo:g}, {hi:g}]{' ' + unit if unit else ''} "
+                                 f"for a passenger car, got {v:g}")
+        if not 0.2 * self.wheelbase <= self.a_s <= 0.8 * self.wheelbase:
+            raise ValueError(f"a_s must put the sprung CG between 20 % and 80 % of the "
+                             f"wheelbase ({self.wheelbase:g} m), got {self.a_s:g}")
         if not isinstance(self.tyre, TyreMF52):
             raise ValueError(f"tyre must be a TyreMF52, got {type(self.tyre).__name__}")
         # Ixz must keep the roll-yaw block positive definite
@@ -235,8 +321,37 @@ class VehicleParams:
         if not self.roll_stiffness > self.m_s * self.g * self.h_s:
             raise ValueError("roll stiffness of springs and bars must exceed m_s*g*h_s, got "
                              f"{self.roll_stiffness:.0f} <= {self.m_s * self.g * self.h_s:.0f}")
+        for n, values in self.derived().items():
+            lo, hi, meaning = DERIVED_RANGES[n]
+            for v in np.atleast_1d(values):
+                if not lo <= v <= hi:
+                    raise ValueError(f"{n} = {v:.3g} is outside [{lo:g}, {hi:g}] ({meaning}) "
+                                     "for a passenger car: change the masses, inertias, "
+                                     "springs or dampers together")
 
     # ---- derived quantities ------------------------------------------------
+    def derived(self) -> dict:
+        """The quantities bounded by :data:`DERIVED_RANGES` (front, rear pairs per axle)."""
+        L_ = self.wheelbase
+        m_c = np.array([self.m_s * self.b_s, self.m_s * self.a_s]) / (2.0 * L_)
+        k = np.array([self.k_spring_front, self.k_spring_rear])
+        c = np.array([self.c_damper_front, self.c_damper_rear])
+        mu_ = np.array([self.m_u_front, self.m_u_rear])
+        track = 0.5 * (self.track_front + self.track_rear)
+        ab = self.m_s * self.a_s * self.b_s
+        k_roll = max(self.roll_stiffness - self.m_s * self.g * self.h_s, 0.0)
+        c_roll = 0.5 * (self.c_damper_front * self.track_front ** 2
+                        + self.c_damper_rear * self.track_rear ** 2)
+        return {"ride_frequency": np.sqrt(k / m_c) / (2.0 * np.pi),
+                "ride_damping": c / (2.0 * np.sqrt(k * m_c)),
+                "unsprung_share": mu_ / m_c,
+                "pitch_index": self.Iyy / ab,
+                "yaw_index": self.Izz / ab,
+                "roll_gyration": np.sqrt(self.Ixx / self.m_s) / track,
+                "roll_frequency": np.sqrt(k_roll / self.Ixx) / (2.0 * np.pi),
+                "roll_damping": c_roll / (2.0 * np.sqrt(k_roll * self.Ixx)),
+                "stability_factor": track / (2.0 * self.h_s)}
+
     def replace(self, **changes) -> "VehicleParams":
         return dataclasses.replace(self, **changes)
 
@@ -299,9 +414,7 @@ class VehicleParams:
             at t = k*dt, k = 0..n-1 (linearly interpolated, held outside).
         dt : spacing of the delta_f samples in s (required with delta_f).
         """
-        mu = float(mu)
-        if not (np.isfinite(mu) and mu > 0):
-            raise ValueError(f"mu must be > 0, got {mu}")
+        mu = check_mu(mu)
         ars, diff, k = actuator_flags(actuators, self.k_tvd)
         if delta_f is None:
             df = np.zeros(0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,16 +11,19 @@ from numba import njit
 from . import layout as L
 from .model7 import outputs7, rhs7
 from .model10 import outputs10, rhs10
-from .params import VehicleParams
+from .params import VehicleParams, actuator_flags, check_U0
 
 __all__ = ["initial_state", "initial_state7", "make_params", "make_problem", "simulate",
-           "trajectory_outputs", "delta_f_samples"]
+           "trajectory_outputs", "delta_f_samples", "step_stability", "StepStabilityWarning"]
+
+
+class StepStabilityWarning(RuntimeWarning):
+    """The step is beyond the stability limit of the Adams–Bashforth order on this car."""
 
 
 def _rolling_start(n, i_u, i_om, U0, params):
     vp = VehicleParams() if params is None else params
-    if not np.isfinite(U0) or U0 <= 0:
-        raise ValueError(f"U0 must be > 0, got {U0}")
+    U0 = check_U0(U0)
     x = np.zeros(n)
     x[i_u] = U0
     x[i_om:i_om + 4] = U0 / vp.R_wheel
@@ -120,9 +124,94 @@ def trajectory_outputs(x, u, t, p, model: str = "10dof") -> np.ndarray:
                      np.ascontiguousarray(p, float))
 
 
+def _stage_roots(mu, a):
+    """Largest |zeta| of the Adams–Bashforth characteristic polynomial
+    ``zeta^k - zeta^(k-1) - mu sum_j a_j zeta^(k-j)`` (eq. (15) applied to
+    ``x' = lambda x``, ``mu = tau lambda``), for an array of ``mu``."""
+    mu = np.asarray(mu, dtype=complex).ravel()
+    k = a.size
+    C = np.zeros((mu.size, k, k), dtype=complex)
+    C[:, 0, :] = mu[:, None] * a[None, :]
+    C[:, 0, 0] += 1.0
+    if k > 1:
+        C[:, np.arange(1, k), np.arange(k - 1)] = 1.0
+    return np.abs(np.linalg.eigvals(C)).max(axis=1)
+
+
+def step_stability(x, u, t, p, dt: float, order: int = 1, model: str = "10dof",
+                   samples: int = 13, steps: int | None = None):
+    """Is the step ``dt`` stable for Adams–Bashforth ``order`` along a trajectory?
+
+    At ``samples`` states of ``x`` (rows; ``u`` the controls, ``t`` the times)
+    the model is linearised by central differences, and every *decaying* mode
+    (``Re lambda < 0``) is mapped through the AB-k recursion of eq. (15): the
+    step is called unstable where a decaying mode grows by more than a factor
+    2 over ``steps`` steps (default ``len(x) - 1``): ``|zeta|^steps > 2``.
+    Returns a namespace:
+    ``stable``, ``t`` (the worst time), ``lam`` (its eigenvalue), ``zeta``
+    (largest ``|zeta|``) and ``dt_max`` (about the largest stable step there).
+    """
+    from ..adams import adams_bashforth_coefficients
+    from ..book import fd_jacobian
+    fn = {"10dof": rhs10, "7dof": rhs7}[model]
+    a = adams_bashforth_coefficients(order)
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    u = np.atleast_2d(np.asarray(u, dtype=float))
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    N = max(x.shape[0] - 1 if steps is None else int(steps), 1)
+    limit = 2.0 ** (1.0 / N)
+    rows = np.unique(np.linspace(0, x.shape[0] - 1, min(samples, x.shape[0])).astype(int))
+    worst = SimpleNamespace(stable=True, t=t[0], lam=0.0, zeta=0.0, dt_max=np.inf)
+    for i in rows:
+        n = x.shape[1]
+        J = fd_jacobian(fn, x[i], u[min(i, u.shape[0] - 1)], t[i], p)[:, :n]
+        lam = np.linalg.eigvals(J)
+        lam = lam[lam.real < -1e-9 * max(1.0, np.abs(lam).max())]
+        if lam.size == 0:
+            continue
+        z = _stage_roots(dt * lam, a)
+        j = int(np.argmax(z))
+        if z[j] > worst.zeta:
+            worst.t, worst.lam, worst.zeta = t[i], lam[j], z[j]
+            if z[j] > limit:
+                lo, hi = 0.0, dt        # bisection on the step for this state's modes
+                for _ in range(40):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if _stage_roots(mid * lam, a).max() <= limit else (lo, mid)
+                worst.dt_max = lo
+    worst.stable = bool(worst.zeta <= limit)
+    return worst
+
+
+def _warn_unstable(s, dt, order):
+    lam = s.lam
+    lam_txt = f"{lam.real:.4g}" + (f" {'+-'[int(lam.imag < 0)]} {abs(lam.imag):.3g}j" if abs(lam.imag) > 1e-9 else "")
+    warnings.warn(
+        f"dt = {dt * 1e3:g} ms is beyond the stability limit of Adams-Bashforth order {order} "
+        f"on this car: at t = {s.t:.3g} s the linearised model has a decaying mode lambda = "
+        f"{lam_txt} 1/s, but in the discrete map (eq. (15)) it grows by |zeta| = {s.zeta:.4g} "
+        f"per step (tau lambda = {dt * lam.real:.3g} lies outside the AB{order} stability "
+        f"region); the largest stable step there is about {s.dt_max * 1e3:.3g} ms: use a "
+        f"smaller dt or a lower order (chapter 5: the wheel spins are the stiffest modes of this car)",
+        StepStabilityWarning, stacklevel=3)
+
+
+def _check_controls(u, actuators):
+    """Non-zero controls for a car without actuators would be ignored: an error.
+
+    (Every configuration has the two control channels of the optimiser; one that a
+    configuration does not use, e.g. u[:, 1] in "driver", is left alone by design.)"""
+    ars, diff, _ = actuator_flags(actuators)
+    driver = str(actuators).lower().replace(" ", "") == "driver"
+    if not (ars or diff or driver) and np.any(u != 0.0):
+        raise ValueError(f"controls are non-zero, but actuators={actuators!r} has no actuator "
+                         "and would ignore them: choose actuators from 'ARS', 'TVD', 'ALSD', "
+                         "'ARS+TVD' or 'driver', or pass controls=None")
+
+
 def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: float = 22.0,
              actuators: str = "none", controls=None, params: VehicleParams | None = None,
-             order: int = 1, model: str = "10dof"):
+             order: int = 1, model: str = "10dof", check_step: bool = True):
     """Simulate the vehicle with the optimiser's integrator.
 
     Parameters
@@ -135,6 +224,12 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
         scaled units (default 1 deg and 1000 N m per unit).
     order : Adams-Bashforth order of :func:`bptt.discretize` (1 = explicit Euler).
     model : "10dof" (default) or "7dof".
+    check_step : warn (:class:`StepStabilityWarning`) if ``dt`` is beyond the stability
+        limit of ``order`` on this car, at the initial state (before the run) or along
+        the trajectory (:func:`step_stability`).
+
+    Non-zero controls with ``actuators="none"`` (which would ignore them) raise
+    ValueError; so do ``mu`` outside (0, 1.5] and ``U0`` outside (0, 70] m/s.
 
     Returns a namespace with t, x (N+1, n_x), u, p and the named signals
     X, Y, U, V, r, psi, phi, theta, beta, ay, ax, delta_f, delta_r, dT, dT_eff,
@@ -145,12 +240,22 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
     u = np.zeros((N, 2)) if controls is None else np.ascontiguousarray(controls, float)
     if u.shape != (N, 2):
         raise ValueError(f"controls must have shape ({N}, 2), got {u.shape}")
+    _check_controls(u, actuators)
     import bptt
     prob, _ = make_problem(delta_f, tf, dt, mu, U0, actuators, vp, model)
     disc = bptt.discretize(prob, N, order=order)
-    x = np.asarray(disc.simulate(u))
     p = prob.params
     t = np.asarray(disc.t)
+    if check_step:      # before the run: a blow-up may end it with an exception
+        s = step_stability(prob.x0[None, :], u[:1], t[:1], p, dt, order, model, steps=N)
+        s0 = s
+        if not s.stable:
+            _warn_unstable(s, dt, order)
+    x = np.asarray(disc.simulate(u))
+    if check_step and s0.stable:
+        s = step_stability(x, u, t, p, dt, order, model)
+        if not s.stable:
+            _warn_unstable(s, dt, order)
     out = trajectory_outputs(x, u, t, p, model)
     rec = SimpleNamespace(t=t, x=x, u=u, p=p, out=out, model=model, mu=mu,
                           actuators=actuators)
