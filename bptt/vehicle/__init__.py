@@ -5,6 +5,9 @@ Public entry points
 -------------------
 rhs10(x, u, t, p), rhs7(x, u, t, p)
     numba right-hand sides for ``bptt.Problem(dynamics=...)``.
+jac10(x, u, t, p), jac7(x, u, t, p)
+    exact ``[dphi/dx, dphi/du]`` (generated from the model source by
+    ``python -m bptt.vehicle._adgen``) for ``Problem(dynamics_jacobian=...)``.
 outputs10(x, u, t, p), outputs7(x, u, t, p)
     derived outputs, see :data:`OUTPUT_NAMES`.
 VehicleParams, TyreMF52, TYRE_SET_A, TYRE_SET_B
@@ -24,6 +27,7 @@ from .common import delta_f_at, diff_transfer
 from .layout import (IDR, IDT, IOM_FL, IOM_FR, IOM_RL, IOM_RR, IP, IPHI, IPSI, IQ, IR, ITHETA,
                      IU, IV, IW, IX, IY, IZ, N_OUTPUTS, N_STATES, N_STATES_7, OUTPUT_NAMES,
                      STATE_NAMES, STATE_NAMES_7, STATE_UNITS, params_end)
+from .jacobian import jac10, jac7
 from .linear import axle_cornering_stiffness, steady_gains, understeer_gradient
 from .model7 import outputs7, rhs7
 from .model10 import ground_velocity10, outputs10, rhs10
@@ -36,7 +40,7 @@ from .tyre import cornering_stiffness, mf52, tyre_forces
 CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
 
 __all__ = [
-    "rhs10", "rhs7", "outputs10", "outputs7", "ground_velocity10", "params_end", "VehicleParams", "TyreMF52", "TYRE_SET_A",
+    "rhs10", "rhs7", "jac10", "jac7", "outputs10", "outputs7", "ground_velocity10", "params_end", "VehicleParams", "TyreMF52", "TYRE_SET_A",
     "TYRE_SET_B", "ACTUATOR_CONFIGS", "actuator_flags", "initial_state", "initial_state7",
     "make_params", "make_problem", "simulate", "trajectory_outputs", "delta_f_samples",
     "tyre_forces", "mf52", "cornering_stiffness", "axle_cornering_stiffness",
