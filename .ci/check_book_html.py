@@ -163,17 +163,18 @@ def chapters():
 
 
 def package_claims():
-    """The package's claims(results) (bptt.reproduce since the split, bptt.paper before)."""
-    for name in ("bptt.reproduce.claims", "bptt.reproduce", "bptt.paper"):
+    """The package's judgement of the claims on results/results.json (bptt.reproduce
+    since the package split, bptt.paper before it)."""
+    for name, attr in (("bptt.reproduce", "judge_claims"), ("bptt.reproduce.claims", "claims"),
+                       ("bptt.paper", "claims")):
         try:
-            mod = importlib.import_module(name)
+            fn = getattr(importlib.import_module(name), attr, None)
         except ImportError:
             continue
-        fn = getattr(mod, "claims", None)
         if callable(fn):
             results = json.loads((ROOT / "results" / "results.json").read_text(encoding="utf-8"))
-            return fn(results), f"{name}.claims"
-    raise SystemExit("check_book_html: no claims() in bptt.reproduce or bptt.paper")
+            return fn(results), f"{name}.{attr}"
+    raise SystemExit("check_book_html: no judge_claims()/claims() in bptt.reproduce or bptt.paper")
 
 
 def check_claims(page):
@@ -190,7 +191,7 @@ def check_claims(page):
         if len(row) != 3:
             errs.append(f"row {i + 1}: {len(row)} cells (a '|' in the text split a cell?): {row}")
             continue
-        want_id = claim["claim"].split(" ")[0]
+        want_id = claim.get("id", claim["claim"].split(" ")[0].rstrip("."))
         if not row[0].startswith(want_id):
             errs.append(f"row {i + 1}: claim {row[0][:40]!r}, expected {want_id!r}")
         if row[2] not in VERDICTS or row[2] != claim["verdict"]:

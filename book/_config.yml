@@ -12,6 +12,7 @@ only_build_toc_files: true
 exclude_patterns:
   - _build
   - _widgets
+  - _css
   - "**.ipynb_checkpoints"
   - "**/__pycache__"
   - .venv
@@ -23,7 +24,7 @@ exclude_patterns:
 
 execute:
   execute_notebooks: force   # re-run every chapter on every build (cache mode misses changes in bptt/)
-  timeout: 900               # seconds per cell
+  timeout: 300               # seconds per cell: the slowest cell takes ~80 s (cold numba cache, busy machine); a stall waits this long
   allow_errors: false        # stop a notebook at its first failing cell ...
   raise_on_error: true       # ... and make the whole build exit non-zero
   show_tb: true              # print the traceback of the failing cell
@@ -58,7 +59,8 @@ sphinx:
     # unpacks npm packages into book/_widgets/ (gitignored), which Sphinx
     # copies to _build/html/_static/.  Do not use book/_static/: JB1 would
     # inject every .js file in it into every page.
-    html_static_path: ["_widgets"]
+    html_static_path: ["_widgets", "_css"]
+    html_css_files: ["bptt.css"]   # book/_css/bptt.css: wrap long text outputs
     # text/markdown cell outputs (display(Markdown(...)): the chapters' tables) are
     # parsed as MyST, like the book's own pages: pipe tables become HTML tables and
     # $...$ is math.  The default, "commonmark", has no tables (they came out as one
