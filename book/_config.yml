@@ -67,6 +67,8 @@ sphinx:
     # paragraph of pipes); "gfm" has tables but no math.  A literal '|' inside a
     # table cell must be written '\|' (JupyterLab's renderer reads it the same way).
     nb_render_markdown_format: myst
+    # One text block per cell, not one per burst of prints (e.g. "k = 1 done" lines).
+    nb_merge_streams: true
     mathjax_path: mathjax/es5/tex-mml-chtml.js
     nb_ipywidgets_js:
       require.js: {}
