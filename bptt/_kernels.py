@@ -12,11 +12,11 @@ identically zero and is never computed.
 
 Reliability: every array a user callable returns is checked for length at
 every call (one integer comparison; its dtype and layout are fixed when the
-Problem is built, :mod:`bptt.problem`), and a wrong length raises
+Problem is built, :mod:`bptt._checks`), and a wrong length raises
 :class:`CallableOutputError`. ``forward`` and ``adjoint`` catch any
 exception of a step and return :func:`failed_at` of that step, so the caller
 can replay just that step in Python and say which callable failed, where
-(:meth:`bptt.problem.Problem.step_failure`). User callables get a private
+(:func:`bptt._checks.step_failure`). User callables get a private
 copy of ``p``, so a callable that writes into ``p`` cannot change the
 problem or later calls.
 """

@@ -183,16 +183,23 @@ def step_stability(x, u, t, p, dt: float, order: int = 1, model: str = "10dof",
     return worst
 
 
+def _complex(z, digits):
+    txt = f"{z.real:.{digits}g}"
+    if abs(z.imag) > 1e-12 * max(1.0, abs(z)):
+        txt += f" {'+-'[int(z.imag < 0)]} {abs(z.imag):.3g}j"
+    return txt
+
+
 def _warn_unstable(s, dt, order):
-    lam = s.lam
-    lam_txt = f"{lam.real:.4g}" + (f" {'+-'[int(lam.imag < 0)]} {abs(lam.imag):.3g}j" if abs(lam.imag) > 1e-9 else "")
     warnings.warn(
         f"dt = {dt * 1e3:g} ms is beyond the stability limit of Adams-Bashforth order {order} "
         f"on this car: at t = {s.t:.3g} s the linearised model has a decaying mode lambda = "
-        f"{lam_txt} 1/s, but in the discrete map (eq. (15)) it grows by |zeta| = {s.zeta:.4g} "
-        f"per step (tau lambda = {dt * lam.real:.3g} lies outside the AB{order} stability "
-        f"region); the largest stable step there is about {s.dt_max * 1e3:.3g} ms: use a "
-        f"smaller dt or a lower order (chapter 5: the wheel spins are the stiffest modes of this car)",
+        f"{_complex(s.lam, 4)} 1/s, but in the discrete map (eq. (15)) it grows by |zeta| = "
+        f"{s.zeta:.4g} per step (tau lambda = {_complex(dt * s.lam, 3)} lies outside the "
+        f"AB{order} stability region); the largest stable step there is about "
+        f"{s.dt_max * 1e3:.3g} ms: use a "
+        f"smaller dt or a lower order (chapter 5: the wheel spins are the stiffest modes of "
+        f"this car)",
         StepStabilityWarning, stacklevel=3)
 
 
@@ -246,13 +253,12 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
     disc = bptt.discretize(prob, N, order=order)
     p = prob.params
     t = np.asarray(disc.t)
-    if check_step:      # before the run: a blow-up may end it with an exception
+    if check_step:      # before the run too: a blow-up may end it with an exception
         s = step_stability(prob.x0[None, :], u[:1], t[:1], p, dt, order, model, steps=N)
-        s0 = s
         if not s.stable:
             _warn_unstable(s, dt, order)
     x = np.asarray(disc.simulate(u))
-    if check_step and s0.stable:
+    if check_step and s.stable:
         s = step_stability(x, u, t, p, dt, order, model)
         if not s.stable:
             _warn_unstable(s, dt, order)
