@@ -23,24 +23,40 @@ One iteration
    differences, the penalties of eq. (8) by their Gauss–Newton terms
    ``K_h h^2 -> 2 K_h h_z h_z^T`` and ``K_g g^2 H+(g) -> 2 K_g g_z g_z^T`` on the
    active ``g >= 0``; the terminal cost ``Phi0`` by differences and
-   ``K_b b^2 -> 2 K_b b_x b_x^T``.
+   ``K_b b^2 -> 2 K_b b_x b_x^T``. The same Jacobians give the adjoint
+   gradient (bitwise that of :meth:`Discretization.value_and_gradient`).
 2. Backward Riccati sweep (``_ilqr_kernels.riccati``) with the
-   Levenberg–Marquardt term ``mu tau I`` on ``Q_uu``: feed-forward ``k(i)`` and
-   feedback ``K(i)``. ``"ilqr"`` drops the second derivatives of the
-   dynamics (Gauss–Newton on the discrete map); ``"ddp"`` adds
+   Levenberg–Marquardt term ``mu tau I`` on ``Q_uu`` (``mu`` times the
+   ``L2(0, tf)`` metric of the controls): feed-forward ``k(i)`` and feedback
+   ``K(i)``. ``ilqr`` drops the second derivatives of the dynamics
+   (Gauss–Newton on the discrete map); ``ddp`` adds
    ``tau sum_r V_x,r(i+1) phi_r,zz`` by finite differences
    (``O((n+m)^2)`` extra dynamics calls per step: worth it when the curvature
-   sits in the dynamics, e.g. a cost that is linear in the final state).
+   sits in the dynamics, e.g. a cost linear in the final state).
+   An inequality that is inactive but that the step ``k(i)`` would violate
+   enters that step's model with its Gauss–Newton term
+   ``tau K_g (g + g_z dz)^2`` (a predicted active set, as in semismooth
+   Newton); otherwise the model ignores the penalty beyond the kink of
+   ``H+`` and the step overshoots deep into it.
 3. Forward line search on the true nonlinear rollout: closed loop
    ``u(i) = ubar(i) + alpha k(i) + K(i) (x(i) - xbar(i))``, ``alpha = 1, 1/2, ...``,
-   the cost from :meth:`Discretization.trajectory`; accept when the cost drops
-   by at least ``armijo`` times the model's predicted drop.
+   the cost from :meth:`Discretization.trajectory`; Armijo's test against
+   the slope ``dJ/dalpha`` at 0 of that rollout (the adjoint gradient times
+   the linearised closed-loop control change; a step whose slope is not
+   negative is rejected without trials).
 4. ``mu`` adapts as in Tassa et al.: shrunk after an accepted step (to 0
    below ``mu_min``), grown when ``Q~_uu`` is not positive definite or no
-   ``alpha`` is accepted.
+   ``alpha`` is accepted, then to at least the value at which the gradient
+   part of the step moves no control by more than ``max(1, |u|_max)`` (with
+   no curvature in some direction the step there is set by ``mu`` alone).
 
 With ``mu = 0`` on a linear–quadratic problem the first step is the exact
 discrete optimum (the Riccati solution).
+
+Iterations are Newton-like where the model is good: iLQR needs 3 on the
+18-state oscillator chain, DDP 4 on parallel reactions (to 1e-6). Where the
+cost has no curvature in ``u`` along a singular arc (catalyst mixing), both
+fall back to regularised gradient steps there and need ~100 iterations.
 """
 
 from __future__ import annotations
@@ -111,8 +127,8 @@ def ddp(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callb
     return _solve(disc, u0, "ddp", max_iter, tol, callback, progress, options)
 
 
-_DEFAULTS = dict(gtol=0.0, mu0=0.0, mu_min=1e-6, mu_max=1e12, mu_factor=2.0, armijo=1e-4,
-                 max_halvings=12)
+_DEFAULTS = {"gtol": 0.0, "mu0": 0.0, "mu_min": 1e-6, "mu_max": 1e12, "mu_factor": 2.0,
+             "armijo": 1e-4, "max_halvings": 12}
 
 
 def _options(disc, max_iter, tol, options):
@@ -173,7 +189,7 @@ class _Model:
         self.G = np.empty((N, m))
 
     def linearize(self, tr):
-        """Jacobians, Hessians and the adjoint gradient at trajectory ``tr``; False if non-finite."""
+        """Jacobians, Hessians and the adjoint gradient at ``tr``; False if non-finite."""
         phi, F0, g, h, Phi0, b, jac = self.fns
         wg, wh, wb = self.w
         st = IK.linearize(_kernels.point_jacobian, phi, F0, g, h, Phi0, b, jac, wg, wh, self.p,
@@ -192,7 +208,7 @@ class _Model:
         return True
 
     def sweep(self, mu):
-        """Riccati sweep with regularisation ``mu``; True if every ``Q~_uu`` was positive definite."""
+        """Riccati sweep with regularisation ``mu``; True if every ``Q~_uu`` was pos. definite."""
         tr = self.tr
         st = IK.riccati(self.fns[0], self.second_order, self.p, self.tau, float(mu), tr.x,
                         tr.u, self.JX, self.JU, self.CX, self.CU, self.HZ, self.w[0], self.G0,
