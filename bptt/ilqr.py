@@ -44,9 +44,10 @@ One iteration
    the slope ``dJ/dalpha`` at 0 of that rollout (the adjoint gradient times
    the linearised closed-loop control change; a step whose slope is not
    negative is rejected without trials).
-4. ``mu`` adapts as in Tassa et al.: shrunk after an accepted step (to 0
-   below ``mu_min``), grown when ``Q~_uu`` is not positive definite or no
-   ``alpha`` is accepted, then to at least the value at which the gradient
+4. ``mu`` adapts as in Tassa et al.: shrunk after a step with ``alpha >= 1/2``
+   (to 0 below ``mu_min``), grown when ``Q~_uu`` is not positive definite,
+   when no ``alpha`` is accepted or only one below 1/8 (the model held for a
+   short step only), then to at least the value at which the gradient
    part of the step moves no control by more than ``max(1, |u|_max)`` (with
    no curvature in some direction the step there is set by ``mu`` alone).
 
@@ -92,8 +93,11 @@ def ilqr(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, call
         Number of iterations (backward sweep + line search; a rejected line
         search counts as one).
     tol : float
-        Converged when, with ``mu <= mu_min``, the decrease the quadratic model
-        predicts for the full step is at most ``tol |J|``.
+        Converged when the decrease the quadratic model predicts for the full
+        step is at most ``tol |J|`` and either ``mu <= mu_min`` or
+        ``|g| <= sqrt(tol) |g0|``; or when no step decreases the cost, the
+        slope of the full step is below ``tol |J|`` and ``|g| <= sqrt(tol) |g0|``
+        (nothing left to resolve at working precision).
     callback : callable(iteration, u, cost, grad_norm) -> bool, optional
         Called after every accepted step; return True to stop.
     progress : bool
@@ -280,7 +284,8 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
         if o["gtol"] > 0 and gn <= o["gtol"] * g0:
             return f"converged: |g| <= {o['gtol']:g} |g0| after {it} iterations"
         pred = -(model.dV[0] + model.dV[1])
-        if mu.mu <= o["mu_min"] and pred <= tol * abs(J):
+        # a large mu also makes the predicted decrease small: then demand a small gradient
+        if pred <= tol * abs(J) and (mu.mu <= o["mu_min"] or gn <= np.sqrt(tol) * g0):
             return (f"converged: predicted decrease {pred:.3g} <= {tol:g} |J| after {it} "
                     f"iterations")
         return None
@@ -323,6 +328,11 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
                 break
         if accepted is None:
             rows.append((J, gn, np.nan, np.nan, time.perf_counter() - t0, False, mu_used))
+            if -slope <= tol * abs(J) and gn <= np.sqrt(tol) * g0:
+                status, message = "converged", (
+                    f"converged: no decrease resolvable at working precision after {it} "
+                    f"iterations (slope {slope:.3g}, |g| = {gn:.3g})")
+                break
             if not mu.increase(mu_floor()):
                 status, message = "no_progress", (
                     f"stopped at iteration {it}: no step decreased the cost up to "
@@ -334,7 +344,10 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
         gn = float(np.linalg.norm(model.G))
         rows.append((J, gn, accepted, np.nan, time.perf_counter() - t0, True, mu_used))
         bar.set_postfix(J=f"{J:.10g}", refresh=False)
-        mu.decrease()
+        if accepted >= 0.5:
+            mu.decrease()
+        elif accepted < 0.125:          # the model held only for a short step: trust it less
+            mu.increase(mu_floor())
         if callback is not None and callback(it, tr.u.copy(), J, gn):
             status, message = "callback", f"stopped by callback at iteration {it}"
             break
