@@ -65,7 +65,8 @@ _MODES = {"forward": K.FORWARD, "central": K.CENTRAL, "analytic": K.ANALYTIC}
 
 # ---------------------------------------------------------------- 1. types
 def _expected(name):
-    return f"{name} must be a numba function {ROLES[name][2]} ({_ARGS_TEXT[len(ROLES[name][0])]})"
+    argtypes, _, text = ROLES[name]
+    return f"{name} must be a numba function {text} ({_ARGS_TEXT[len(argtypes)]})"
 
 
 def _first_line(exc):
@@ -110,7 +111,8 @@ def check_signature(fn, name):
         except RuntimeError as exc:
             if "compilation disabled" not in str(exc):
                 raise
-            sigs = ", ".join(str(s) for s in fn.nopython_signatures)
+            sigs = "; ".join(f"{s.return_type}({', '.join(map(str, s.args))})"
+                             for s in fn.nopython_signatures)
             raise TypeError(
                 f"{_expected(name)}, but its explicit signature [{sigs}] does not take "
                 "them: write float64[::1] instead of float64[:] or drop the signature"
@@ -189,9 +191,8 @@ def _padded(arr, value, mark=None):
 class Probe:
     """Runs the callables of one problem at its probe points (see the module docstring)."""
 
-    def __init__(self, n_x, n_u, n_p, tf):
+    def __init__(self, n_x, n_u, n_p):
         self.sizes = {"x": ("n_x = len(x0)", n_x), "u": ("n_u", n_u), "p": ("len(params)", n_p)}
-        self.tf = tf
 
     def _where(self, t):
         return f"at the probe point x = x0, u = {PROBE_U[t > 0]:g}, t = {t:g}"
@@ -213,7 +214,7 @@ class Probe:
                 j = changed[0]
                 raise ValueError(
                     f"{name} writes into its argument {names[i]} ({names[i]}[{j}] changed "
-                    f"from {args[i][j]!r} to {copies[i][j]!r} {self._where(t)}): callables "
+                    f"from {args[i][j]:g} to {copies[i][j]:g} {self._where(t)}): callables "
                     "must not modify x, u or p (the kernels' states, controls and the "
                     "problem's parameters); work on a copy")
         for i in arrays:        # reads and writes past the ends inside called functions
@@ -293,7 +294,7 @@ def probe(problem):
     The first point, ``(x0, 0, 0, p)``, must give finite values (FloatingPointError);
     every point must give the same output lengths (ValueError)."""
     pr = problem
-    pb = Probe(pr.n_x, pr.n_u, pr.params.size, pr.tf)
+    pb = Probe(pr.n_x, pr.n_u, pr.params.size)
     times = (0.0, 0.5 * pr.tf, pr.tf)
     lengths = {"dynamics": pr.n_x}
     for name in ("dynamics", "running_cost", "inequality", "equality", "dynamics_jacobian",
