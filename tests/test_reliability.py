@@ -478,7 +478,7 @@ def test_step_stability_agrees_with_euler_disc():
 
 def test_valid_vehicle_params_never_divide_by_zero():
     """Random cars inside the validated ranges, driven through a 5 deg slalom with the
-    paper's integrator (Euler, 3 ms): before the derived bounds, 19 of 111 runs of such
+    paper's integrator (Euler, 3 ms): before the derived bounds, 21 of 111 runs of such
     cars ended in ZeroDivisionError; now every run finishes (some with a step warning)."""
     from bptt.vehicle.params import PHYSICAL_RANGES
     rng = np.random.default_rng(7)
