@@ -33,8 +33,8 @@ from .model7 import outputs7, rhs7
 from .model10 import ground_velocity10, outputs10, rhs10
 from .params import (ACTUATOR_CONFIGS, TYRE_SET_A, TYRE_SET_B, TyreMF52, VehicleParams,
                      actuator_flags)
-from .sim import (delta_f_samples, initial_state, initial_state7, make_params, make_problem,
-                  simulate, trajectory_outputs)
+from .sim import (StepStabilityWarning, delta_f_samples, initial_state, initial_state7, make_params, make_problem,
+                  simulate, step_stability, trajectory_outputs)
 from .tyre import cornering_stiffness, mf52, tyre_forces
 
 CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
@@ -42,7 +42,7 @@ CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
 __all__ = [
     "rhs10", "rhs7", "jac10", "jac7", "outputs10", "outputs7", "ground_velocity10", "params_end", "VehicleParams", "TyreMF52", "TYRE_SET_A",
     "TYRE_SET_B", "ACTUATOR_CONFIGS", "actuator_flags", "initial_state", "initial_state7",
-    "make_params", "make_problem", "simulate", "trajectory_outputs", "delta_f_samples",
+    "make_params", "make_problem", "simulate", "step_stability", "StepStabilityWarning", "trajectory_outputs", "delta_f_samples",
     "tyre_forces", "mf52", "cornering_stiffness", "axle_cornering_stiffness",
     "understeer_gradient", "steady_gains", "delta_f_at", "diff_transfer", "layout",
     "STATE_NAMES", "STATE_UNITS", "STATE_NAMES_7", "OUTPUT_NAMES", "CONTROL_NAMES",
