@@ -127,7 +127,7 @@ def test_driver_configuration_steers_with_u0():
     u[:, 1] = 3.0
     drv = vehicle.simulate(np.zeros(n + 1), tf=0.6, dt=0.003, actuators="driver", controls=u)
     ref = vehicle.simulate(np.full(n + 1, np.radians(1.5)), tf=0.6, dt=0.003)
-    assert np.allclose(drv.x, ref.x, rtol=1e-12, atol=1e-12)
+    assert np.allclose(drv.states, ref.states, rtol=1e-12, atol=1e-12)
     assert drv.r[-1] > 0.05  # a left turn
 
 
@@ -138,7 +138,7 @@ def test_exit_condition_uses_the_models_lateral_velocity():
     sim = vehicle.simulate(lambda tt: np.radians(3.0) * np.sin(2.0 * tt), tf=TF, dt=TAU)
     p = np.concatenate([sim.p, M.manoeuvre_block(man, t, t, 0 * t)])
     for i in (100, 250, N):
-        x = np.ascontiguousarray(sim.x[i])
+        x = np.ascontiguousarray(sim.states[i])
         assert abs(x[L.IP]) + abs(x[L.IPHI]) > 1e-4          # the body rolls here
         ydot = vehicle.rhs10(x, np.zeros(2), sim.t[i], sim.p)[L.IY]
         assert M.exit_conditions(x, p)[1] == pytest.approx(ydot, rel=1e-12, abs=1e-15)

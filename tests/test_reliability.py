@@ -503,7 +503,7 @@ def test_valid_vehicle_params_never_divide_by_zero():
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", StepStabilityWarning)
                 r = v.simulate(steer, tf=3.0, U0=U0, params=vp)
-            assert np.all(np.isfinite(r.x))
+            assert np.all(np.isfinite(r.states))
 
 
 # ------------------------------------------------------------------ 8. N too large

@@ -108,12 +108,12 @@ def test_mirror_symmetry(model):
     a = v.simulate(df, tf=3.0, dt=0.003, actuators="ARS+TVD", controls=uc, model=model)
     b = v.simulate(-df, tf=3.0, dt=0.003, actuators="ARS+TVD", controls=-uc, model=model)
     if model == "10dof":
-        m = _mirror(b.x, _LAT, (L.IOM_FL, L.IOM_FR, L.IOM_RL, L.IOM_RR))
+        m = _mirror(b.states, _LAT, (L.IOM_FL, L.IOM_FR, L.IOM_RL, L.IOM_RR))
     else:
-        m = _mirror(b.x, _LAT7, (L.J_OM_FL, L.J_OM_FR, L.J_OM_RL, L.J_OM_RR))
-    scale = np.abs(a.x).max(axis=0)
+        m = _mirror(b.states, _LAT7, (L.J_OM_FL, L.J_OM_FR, L.J_OM_RL, L.J_OM_RR))
+    scale = np.abs(a.states).max(axis=0)
     scale[scale == 0] = 1.0
-    rel = np.abs(a.x - m).max(axis=0) / scale
+    rel = np.abs(a.states - m).max(axis=0) / scale
     assert rel.max() <= 1e-9
     assert np.abs(a.Y).max() > 1.0 and np.abs(a.dT).max() > 100.0   # not trivially zero
 
@@ -124,7 +124,7 @@ def test_straight_coasting():
         assert np.abs(s).max() == 0.0
     assert np.all(np.diff(r.U) < 0) and r.U[-1] < 21.5
     # no initial bounce: heave and pitch stay small (only the resistances pitch the body)
-    assert np.abs(r.x[:, L.IZ]).max() < 1e-3 and np.abs(r.theta).max() < np.radians(0.1)
+    assert np.abs(r.states[:, L.IZ]).max() < 1e-3 and np.abs(r.theta).max() < np.radians(0.1)
 
 
 # ------------------------------------------------------------------ linear range
@@ -244,7 +244,7 @@ def test_controls_without_actuators_raise():
     # zeros are accepted and equal no controls; an actuator follows its own channel
     a = v.simulate(lambda t: 0.02, tf=1.5, controls=np.zeros((500, 2)))
     b = v.simulate(lambda t: 0.02, tf=1.5)
-    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.states, b.states)
     c = v.simulate(lambda t: 0.02, tf=1.5, actuators="ARS", controls=uc)
     assert c.delta_r[-1] == pytest.approx(np.radians(2.0), rel=1e-3)   # 25 ms lag settled
     assert np.all(c.dT == 0)
@@ -281,7 +281,7 @@ def test_euler_stability_at_3ms(U0):
     for delta in (0.0, np.radians(1.5)):
         p = VP.to_array(delta_f=[delta], dt=1.0)
         r = v.simulate(lambda t: delta, tf=3.0, U0=U0)
-        x = r.x[-1]
+        x = r.states[-1]
         lam = np.linalg.eigvals(_fd_jac(v.rhs10, x, np.zeros(2), p))
         assert np.abs(1 + 0.003 * lam).max() < 1.0 + 1e-6
 
@@ -309,8 +309,8 @@ def _track_cost(x, u, t, p):
 
 
 def _tracking_disc(N=300, tf=0.9, jacobian="forward"):
-    prob, N = v.make_problem(lambda t: np.radians(1.0) * min(t / 0.3, 1.0), tf=tf, dt=tf / N,
-                             actuators="ARS+TVD", running_cost=_track_cost)
+    prob = v.make_problem(lambda t: np.radians(1.0) * min(t / 0.3, 1.0), tf=tf, dt=tf / N,
+                          actuators="ARS+TVD", running_cost=_track_cost)
     return bptt.discretize(prob, N, order=1, jacobian=jacobian)
 
 

@@ -1,7 +1,8 @@
 """The cases of Sec. V.B: horizon and step, the seven optimisations, and how each is built.
 
-Setting as in the paper: t_f = 6 s, tau = 3 ms (N = 2000), first-order Adams,
-forward-difference Jacobians. Manoeuvre choices are documented in
+Setting as in the paper: t_f = 6 s, tau = 3 ms (N = 2000), first-order Adams;
+exact Jacobians (``bptt.vehicle.jac10``; the paper used forward differences,
+``Setting(jacobian="forward")``). Manoeuvre choices are documented in
 :class:`bptt.reproduce.manoeuvres.DoubleLaneChange`.
 """
 
@@ -11,7 +12,7 @@ import numpy as np
 
 from .. import vehicle
 from ..discrete import discretize
-from .manoeuvres import DoubleLaneChange, vehicle_problem
+from .manoeuvres import DoubleLaneChange, driver_rhs, steer_signals, vehicle_problem
 
 __all__ = ["TF", "TAU", "N", "CASES", "Setting", "build", "record", "passive"]
 
@@ -34,7 +35,7 @@ class Setting:
     """Shared configuration of the reproduction (manoeuvre, vehicle, optimiser)."""
 
     def __init__(self, iterations=400, beta_max=1.0, manoeuvre=None, vehicle_params=None,
-                 order=1, jacobian="forward"):
+                 order=1, jacobian="analytic"):
         self.iterations = iterations
         self.beta_max = beta_max
         self.manoeuvre = manoeuvre or DoubleLaneChange()
@@ -51,8 +52,12 @@ class Setting:
 
 
 def record(x, u, t, p, actuators) -> dict:
-    """Named signals of a trajectory (SI units, angles in rad) for figures and metrics."""
-    out = vehicle.trajectory_outputs(x, u, t, p)
+    """Named signals of a trajectory (SI units, angles in rad) for figures and metrics.
+
+    For the driver with a steering lag (19 states) ``u`` is the driver's command
+    and ``delta_f`` the lagged angle the car sees."""
+    x, u_car = steer_signals(x, u)
+    out = vehicle.trajectory_outputs(x, u_car, t, p)
     L = vehicle.layout
     psi = x[:, L.IPSI]
     ug, vg = out[:, L.O_UG], out[:, L.O_VG]
@@ -69,10 +74,12 @@ def build(setting: Setting, actuators, mu, task, delta_f, ref, exit=True):
     p = vehicle.make_params(delta_f, TF, TAU, mu, actuators, setting.vp)
     x0 = vehicle.initial_state(setting.manoeuvre.U0, setting.vp)
     man = setting.manoeuvre_for(actuators)
+    # the driver steers through a first-order lag with a steering-rate cost (chapter 6)
+    rhs = driver_rhs if actuators == "driver" else vehicle.rhs10
     if ref is None:
-        prob = vehicle_problem(vehicle.rhs10, x0, TF, p, man, task, exit=exit)
+        prob = vehicle_problem(rhs, x0, TF, p, man, task, exit=exit)
     else:
-        prob = vehicle_problem(vehicle.rhs10, x0, TF, p, man, task, ref["t"], ref["X"], ref["Y"],
+        prob = vehicle_problem(rhs, x0, TF, p, man, task, ref["t"], ref["X"], ref["Y"],
                                exit=exit)
     return discretize(prob, N, order=setting.order, jacobian=setting.jacobian)
 
@@ -81,4 +88,4 @@ def passive(setting: Setting, mu, delta_f):
     """The uncontrolled car with the given front steering (same integrator)."""
     sim = vehicle.simulate(delta_f, tf=TF, dt=TAU, mu=mu, U0=setting.manoeuvre.U0,
                            actuators="none", params=setting.vp)
-    return record(sim.x, np.zeros((N, 2)), sim.t, sim.p, "none")
+    return record(sim.states, np.zeros((N, 2)), sim.t, sim.p, "none")

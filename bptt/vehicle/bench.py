@@ -110,8 +110,8 @@ def main():
     try:
         import bptt
         for model, jac in (("10dof", jac10), ("7dof", jac7)):
-            prob, N = make_problem(df, tf, dt, 1.0, 22.0, "none", vp, model,
-                                   dynamics_jacobian=jac)
+            prob = make_problem(df, tf, dt, 1.0, 22.0, "none", vp, model, dynamics_jacobian=jac)
+            N = round(tf / dt)
             disc = bptt.discretize(prob, N, order=1)
             uu = np.zeros((N, 2))
             disc.simulate(uu)

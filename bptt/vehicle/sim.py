@@ -85,7 +85,8 @@ def make_problem(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0,
     """A :class:`bptt.Problem` for the vehicle with the given steering and configuration.
 
     Extra keyword arguments (running_cost, terminal_cost, ...) go to the Problem.
-    Returns ``(problem, N)``.
+    Returns the :class:`bptt.Problem` (``N = round(tf / dt)`` steps, as ``vehicle_problem``
+    of :mod:`bptt.reproduce.manoeuvres` it returns the problem alone).
     """
     import bptt
     vp = VehicleParams() if params is None else params
@@ -97,7 +98,7 @@ def make_problem(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0,
         f, x0 = rhs7, initial_state7(U0, vp)
     else:
         raise ValueError(f"model must be '10dof' or '7dof', got {model!r}")
-    return bptt.Problem(dynamics=f, x0=x0, tf=tf, n_u=2, params=p, **problem_kwargs), N
+    return bptt.Problem(dynamics=f, x0=x0, tf=tf, n_u=2, params=p, **problem_kwargs)
 
 
 # The model is chosen by a flag, not passed as a function: a cached kernel with a
@@ -238,7 +239,8 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
     Non-zero controls with ``actuators="none"`` (which would ignore them) raise
     ValueError; so do ``mu`` outside (0, 1.5] and ``U0`` outside (0, 70] m/s.
 
-    Returns a namespace with t, x (N+1, n_x), u, p and the named signals
+    Returns a namespace with t, states (N+1, n_x; as ``OptimizeResult.states``), u, p and the
+    named signals
     X, Y, U, V, r, psi, phi, theta, beta, ay, ax, delta_f, delta_r, dT, dT_eff,
     omega (N+1, 4), Fz, Fx, Fy, kappa, alpha (N+1, 4) and out (all outputs).
     """
@@ -249,7 +251,7 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
         raise ValueError(f"controls must have shape ({N}, 2), got {u.shape}")
     _check_controls(u, actuators)
     import bptt
-    prob, _ = make_problem(delta_f, tf, dt, mu, U0, actuators, vp, model)
+    prob = make_problem(delta_f, tf, dt, mu, U0, actuators, vp, model)
     disc = bptt.discretize(prob, N, order=order)
     p = prob.params
     t = np.asarray(disc.t)
@@ -263,7 +265,7 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
         if not s.stable:
             _warn_unstable(s, dt, order)
     out = trajectory_outputs(x, u, t, p, model)
-    rec = SimpleNamespace(t=t, x=x, u=u, p=p, out=out, model=model, mu=mu,
+    rec = SimpleNamespace(t=t, states=x, u=u, p=p, out=out, model=model, mu=mu,
                           actuators=actuators)
     if model == "10dof":
         names = dict(U=L.IU, V=L.IV, W=L.IW, r=L.IR, phi=L.IPHI, theta=L.ITHETA, psi=L.IPSI,
