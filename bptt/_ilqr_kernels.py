@@ -120,6 +120,12 @@ def _add_hessian(vals, ha, nv, scale, H):
             s += 1
 
 
+@njit(inline="always")
+def _check_length(c0, cj, Jc):
+    if c0.size != Jc.shape[0] or cj.size != Jc.shape[0]:
+        raise ValueError("a constraint callable returned an array of the wrong length")
+
+
 @njit
 def _jacobian_vec(c, z, n, t, p, c0, Jc):
     """Forward-difference Jacobian (n_c x nv) of a penalty vector ``c(x, u, t)``."""
@@ -130,6 +136,7 @@ def _jacobian_vec(c, z, n, t, p, c0, Jc):
         hh = z[j] - v
         cj = c(xw, uw, t, p)
         z[j] = v
+        _check_length(c0, cj, Jc)
         for k in range(c0.size):
             Jc[k, j] = (cj[k] - c0[k]) / hh
 
@@ -143,6 +150,7 @@ def _jacobian_final(b, x, p, c0, Jc):
         hh = x[j] - v
         cj = b(x, p)
         x[j] = v
+        _check_length(c0, cj, Jc)
         for k in range(c0.size):
             Jc[k, j] = (cj[k] - c0[k]) / hh
 
@@ -152,8 +160,6 @@ def _add_gauss_newton(c0, Jc, wc, active_only, scale, H):
     """``H += scale sum_k 2 w_k grad(c_k) grad(c_k)^T`` for penalty terms ``w_k c_k^2``
     (with ``active_only`` over ``c_k >= 0`` only, the H+ of eq. (10)): the
     Gauss–Newton part of their Hessian, ``2 w c c_zz`` dropped."""
-    if c0.size != wc.size:
-        raise ValueError("a constraint callable returned an array of the wrong length")
     nv = Jc.shape[1]
     for k in range(c0.size):
         if active_only and c0[k] < 0.0:
@@ -395,6 +401,8 @@ def riccati(phi, second_order, p, tau, mu, Xs, U, JX, JU, CX, CU, HZ, wg, G0, GZ
     ``Q_uu`` (``mu`` times the L2(0, tf) metric of the controls) and
     ``k = -Q~_uu^-1 Q_u``, ``K = -Q~_uu^-1 Q_ux`` written to ``KFF, KFB``;
     ``V`` is updated with the unregularised ``Q_uu`` (Tassa et al. 2012).
+    Inequalities the step would newly violate join that step's model first
+    (:func:`_predicted_active`, from ``G0, GZ`` of :func:`linearize`).
     ``dV = [sum k.Q_u, sum k^T Q_uu k / 2]``: the model change of a step
     ``alpha`` is ``alpha dV[0] + alpha^2 dV[1]``. Returns -1, or the step at
     which ``Q~_uu`` is not positive definite (then raise ``mu``).
