@@ -158,3 +158,96 @@ def test_corridor_contacts_merge_short_gaps(man):
     assert m["corridor_contacts_raw"] == 4
     assert m["corridor_contacts"] == 3
     assert m["max_corridor_violation_m"] == pytest.approx(0.0, abs=1e-12)
+
+
+def _driver_params(man):
+    t = np.linspace(0, TF, 301)
+    vp = vehicle.make_params(np.zeros(N + 1), TF, TAU, 1.0, "driver")
+    return np.concatenate([vp, M.manoeuvre_block(man, t, 21.0 * t, 0.3 * np.sin(t))])
+
+
+def test_driver_lag_is_the_car_steered_by_the_lag_state(man):
+    """driver_rhs: the car's 18 rates are rhs10 with u[0] replaced by the lag state s
+    (bitwise), and ds/dt = (u[0] - s) / T_steer; driver_jac against central differences."""
+    p = _driver_params(man)
+    rng = np.random.default_rng(11)
+    for _ in range(4):
+        x = np.concatenate([vehicle.initial_state(22.0), [rng.uniform(-3, 3)]])
+        x[L.IV], x[L.IR], x[L.IPHI] = rng.uniform(-.5, .5), rng.uniform(-.3, .3), rng.uniform(-.03, .03)
+        u = rng.uniform(-4, 4, 2)
+        tt = rng.uniform(0, TF)
+        xd = M.driver_rhs(x, u, tt, p)
+        ref = vehicle.rhs10(x[:M.IS].copy(), np.array([x[M.IS], u[1]]), tt, p)
+        assert np.array_equal(xd[:M.IS], ref)
+        assert xd[M.IS] == pytest.approx((u[0] - x[M.IS]) / man.T_steer, rel=1e-14)
+        J = M.driver_jac(x, u, tt, p)
+        z = np.concatenate([x, u])
+        Jn = np.empty_like(J)
+        for j in range(z.size):
+            h = 1e-6 * max(1.0, abs(z[j]))
+            zp, zm = z.copy(), z.copy()
+            zp[j] += h
+            zm[j] -= h
+            Jn[:, j] = (M.driver_rhs(zp[:M.IS + 1], zp[M.IS + 1:], tt, p)
+                        - M.driver_rhs(zm[:M.IS + 1], zm[M.IS + 1:], tt, p)) / (2 * h)
+        assert np.max(np.abs(J - Jn)) <= 1e-6 * np.max(np.abs(Jn))
+        assert np.all(J[:, M.IS + 1] == np.eye(M.IS + 1)[M.IS] / man.T_steer)
+
+
+def test_driver_costs_add_the_steering_rate(man):
+    p = _driver_params(man)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        x = np.concatenate([vehicle.initial_state(22.0), [rng.uniform(-3, 3)]])
+        x[L.IY], x[L.IPHI] = rng.uniform(-1, 1), rng.uniform(-.1, .1)
+        u = rng.standard_normal(2)
+        tt = rng.uniform(0, TF)
+        rate = man.R_rate * ((u[0] - x[M.IS]) / man.T_steer) ** 2
+        assert M.driver_tracking_cost(x, u, tt, p) == pytest.approx(
+            M.tracking_cost(x, u, tt, p) + rate, rel=1e-12)
+        assert M.driver_roll_cost(x, u, tt, p) == pytest.approx(
+            M.roll_cost(x, u, tt, p) + rate, rel=1e-12)
+
+
+def test_driver_lag_step_response_and_gradient(man):
+    """A held command c: Euler gives s(i) = c (1 - (1 - tau/T)^i) exactly; the exact-Jacobian
+    gradient of the lagged driver problem matches central differences of the cost."""
+    vp = vehicle.make_params(None, TF, TAU, 1.0, "driver")
+    m = man.replace(X0=15.0, sigma=6.0, R_rate=1e-3)
+    prob = M.vehicle_problem(M.driver_rhs, vehicle.initial_state(22.0), TF, vp, m)
+    assert prob.n_x == M.IS + 1 and prob.dynamics_jacobian is M.driver_jac
+    d = bptt.discretize(prob, N, order=1, jacobian="analytic")
+    u = np.zeros((N, 2))
+    u[:, 0] = 2.0
+    s = d.trajectory(u).x[:, M.IS]
+    i = np.arange(N + 1)
+    assert np.allclose(s, 2.0 * (1 - (1 - TAU / m.T_steer) ** i), rtol=1e-12, atol=1e-14)
+    rng = np.random.default_rng(2)
+    u = u + 0.3 * rng.standard_normal((N, 2))
+    G = d.gradient(u)
+    for k, j in zip(rng.integers(0, N, 8), rng.integers(0, 2, 8)):
+        h = 1e-5
+        up, um = u.copy(), u.copy()
+        up[k, j] += h
+        um[k, j] -= h
+        fd = (d.cost(up) - d.cost(um)) / (2 * h)
+        assert abs(G[k, j] - fd) <= 1e-5 * np.abs(G).max() + 1e-9, (k, j, G[k, j], fd)
+
+
+def test_steer_signals_give_the_car_its_lagged_command():
+    x = np.arange(4 * (M.IS + 1), dtype=float).reshape(4, M.IS + 1)
+    u = np.ones((3, 2))
+    xc, uc = M.steer_signals(x, u)
+    assert xc.shape == (4, M.IS) and np.array_equal(uc[:, 0], x[:3, M.IS])
+    assert np.array_equal(uc[:, 1], u[:, 1]) and np.all(u == 1.0)
+
+
+def test_window_test_and_last_drop():
+    from bptt.reproduce.runner import last_drop, window_test
+    costs = [10.0, 5.0, 4.0, 3.99, 3.985, 3.984]
+    stop = window_test(ftol=0.01, window=2)
+    said = [stop(i, None, J, 1.0) for i, J in enumerate(costs)]
+    # best 4.0 -> 3.985 over two steps is 0.38 % <= 1 %: first True at index 4
+    assert said == [False, False, False, False, True, True]
+    assert last_drop([4.0, 2.0, 2.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.9], frac=0.2) == \
+        pytest.approx(0.1 / 0.9)

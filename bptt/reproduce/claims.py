@@ -83,15 +83,25 @@ def verdict(ok, partly=False):
 
 def claims(results) -> list:
     """The claims of Sec. V.C checked against the measured numbers: list of dicts
-    with ``id`` ("1", "2a", ...), ``claim``, ``measured`` and ``verdict`` (holds /
-    partly / does not)."""
+    with ``id`` ("1", "2a", ...), ``claim``, ``measured``, ``verdict`` (holds /
+    partly / does not) and ``judged_on``.
+
+    Claims 1–5 are about optimal controls: they are judged on the converged runs
+    (``results["cases"]``). Claim 6 is about iterations: it is judged on the
+    budgeted runs of the paper's method (M iterations of Dai–Yuan + SuperSAB,
+    ``results["convergence"]``). Claim 7 is judged on test problems solved to
+    convergence."""
     c = results["cases"]
     f1, f2, f3, f4, f5 = (c[k] for k in ("fig1", "fig2", "fig3", "fig4", "fig5"))
     f6, f7, p06, p1 = c["fig6"], c["fig7"], c["passive_mu06"], c["passive_mu1"]
     rows = []
 
+    M = results["setting"]["iterations"]
+    on = {"6": f"budgeted runs (M = {M})", "7": "LQ and parallel reactions, converged"}
+
     def add(cid, claim, measured, verdict):
-        rows.append({"id": cid, "claim": claim, "measured": measured, "verdict": verdict})
+        rows.append({"id": cid, "claim": claim, "measured": measured, "verdict": verdict,
+                     "judged_on": on.get(cid, "converged runs")})
 
     ok_track = f1["rms_ey_m"] < 0.25
     ok_ay = 0.85 <= f1["peak_ay_g"] <= 1.1
@@ -150,7 +160,6 @@ def claims(results) -> list:
         f"peak roll {p1['peak_roll_deg']:.2f} / {f7['peak_roll_deg']:.2f} / "
         f"{f6['peak_roll_deg']:.2f} deg", verdict(order, f7["peak_roll_deg"] < p1["peak_roll_deg"]))
     cv = results["convergence"]
-    M = results["setting"]["iterations"]
     gd, fig1, oth = cv["gd_constant"], cv["dy_fig1"], cv["dy_beta_other"]
     gd_hit = gd["iterations_to_dy400"]
     dy_hit = fig1["iterations_to_dy400"] or M

@@ -20,11 +20,15 @@ from numba import njit
 from .. import vehicle
 from ..layout import ParamLayout
 from ..problem import Problem
-from ..vehicle import IPHI, IX, IY, ground_velocity10, params_end
+from ..vehicle import IPHI, IX, IY, ground_velocity10, jac10, params_end, rhs10
 
 __all__ = ["DoubleLaneChange", "reference_Y", "tracking_cost", "roll_cost",
            "control_bounds", "corridor_and_bounds", "exit_conditions", "vehicle_problem",
-           "manoeuvre_block", "lateral_velocity", "BLOCK"]
+           "manoeuvre_block", "lateral_velocity", "BLOCK", "IS", "driver_rhs", "driver_jac",
+           "driver_tracking_cost", "driver_roll_cost", "steer_signals"]
+
+#: index of the driver's steering state s (appended after the car's 18 states)
+IS = vehicle.layout.N_STATES
 
 #: the manoeuvre's block of the parameter array, after the vehicle's part
 BLOCK = ParamLayout("manoeuvre")
@@ -42,6 +46,10 @@ M_U0MAX = BLOCK.add("u0_max", "bound |u[0]| <= u0_max, control units")
 M_U1MAX = BLOCK.add("u1_max", "bound |u[1]| <= u1_max, control units")
 M_NREF = BLOCK.add("n_ref", "number of tracking-reference samples")
 M_DTREF = BLOCK.add("dt_ref", "spacing of the reference samples, s")
+M_TSTEER = BLOCK.add("T_steer", "driver's steering lag: delta_f follows u[0] through "
+                     "d s/dt = (u[0] - s) / T_steer, s")
+M_RRATE = BLOCK.add("R_rate", "weight of the driver's steering rate ((u[0] - s) / T_steer)^2, "
+                    "1/((unit/s)^2 s)")
 M_REF = BLOCK.size   # X_R samples, then Y_R samples (linear interpolation in t)
 
 
@@ -92,14 +100,16 @@ class DoubleLaneChange:
     bound_weight: float = 1e3
     corridor_weight: float = 1e3
     exit_weight: float = 1e3
+    T_steer: float = 0.05
+    R_rate: float = 1e-5
 
     def __post_init__(self):
-        for name in ("U0", "sigma", "epsilon", "u0_max", "u1_max"):
+        for name in ("U0", "sigma", "epsilon", "u0_max", "u1_max", "T_steer"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a finite float > 0, got {v!r}")
         for name in ("K_x", "K_y", "K_phi", "R_u0", "R_u1", "Y_offset", "bound_weight",
-                     "corridor_weight", "exit_weight"):
+                     "corridor_weight", "exit_weight", "R_rate"):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite float >= 0, got {v!r}")
@@ -230,10 +240,78 @@ def exit_conditions(x, p):
     return b
 
 
+@njit(cache=True)
+def _steered(x, u):
+    # the car sees the lagged steering s as its front-steer command
+    ue = np.empty(2)
+    ue[0] = x[IS]
+    ue[1] = u[1]
+    return ue
+
+
+@njit(cache=True)
+def driver_rhs(x, u, t, p):
+    """The car (:func:`bptt.vehicle.rhs10`) steered by a driver with a first-order lag:
+    state ``IS`` is the front-steer command ``s`` the car sees,
+    ``ds/dt = (u[0] - s) / T_steer``; ``u[0]`` is what the driver asks for."""
+    o = params_end(p)
+    xd = np.empty(IS + 1)
+    xd[:IS] = rhs10(x[:IS], _steered(x, u), t, p)
+    xd[IS] = (u[0] - x[IS]) / p[o + M_TSTEER]
+    return xd
+
+
+@njit(cache=True)
+def driver_jac(x, u, t, p):
+    """Exact ``[d phi/dx, d phi/du]`` of :func:`driver_rhs` from :func:`bptt.vehicle.jac10`."""
+    o = params_end(p)
+    J10 = jac10(x[:IS], _steered(x, u), t, p)
+    J = np.zeros((IS + 1, IS + 3))
+    J[:IS, :IS] = J10[:, :IS]
+    J[:IS, IS] = J10[:, IS]           # d/ds = the car's d/du[0]
+    J[:IS, IS + 2] = J10[:, IS + 1]   # u[1]
+    J[IS, IS] = -1.0 / p[o + M_TSTEER]
+    J[IS, IS + 1] = 1.0 / p[o + M_TSTEER]
+    return J
+
+
+@njit(cache=True)
+def _rate_cost(x, u, p, o):
+    r = (u[0] - x[IS]) / p[o + M_TSTEER]
+    return p[o + M_RRATE] * r * r
+
+
+@njit(cache=True)
+def driver_tracking_cost(x, u, t, p):
+    """Tracking integrand (40) plus the steering-rate cost ``R_rate (ds/dt)^2``."""
+    return tracking_cost(x, u, t, p) + _rate_cost(x, u, p, params_end(p))
+
+
+@njit(cache=True)
+def driver_roll_cost(x, u, t, p):
+    """Roll integrand (43) plus the steering-rate cost ``R_rate (ds/dt)^2``."""
+    return roll_cost(x, u, t, p) + _rate_cost(x, u, p, params_end(p))
+
+
+def steer_signals(x, u):
+    """``(x_car, u_car)``: the car's 18 states and the controls it sees (for outputs)."""
+    x = np.asarray(x)
+    u = np.asarray(u)
+    if x.shape[1] == IS:
+        return x, u
+    uc = u.copy()
+    uc[:, 0] = x[:u.shape[0], IS]
+    return np.ascontiguousarray(x[:, :IS]), uc
+
+
 def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: DoubleLaneChange,
                     task: str = "tracking", t_ref=None, X_ref=None, Y_ref=None,
                     exit: bool = True) -> Problem:
     """Assemble a :class:`Problem` for the vehicle.
+
+    ``dynamics``: :func:`bptt.vehicle.rhs10` (exact Jacobian ``jac10`` attached), or
+    :func:`driver_rhs` for the driver with a steering lag (state ``IS`` appended to
+    ``x0`` at 0, running cost with the steering-rate term, Jacobian :func:`driver_jac`).
 
     ``task="tracking"``: cost (40) with the control bounds; the reference is
     ``(X_ref, Y_ref)`` on ``t_ref`` (default: eqs. (41)–(42) on a 1 ms grid).
@@ -251,11 +329,18 @@ def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: Dou
         t_ref = np.linspace(0.0, tf, int(round(tf / 1e-3)) + 1)
         X_ref, Y_ref = manoeuvre.reference(t_ref)
     p = np.concatenate([vp, manoeuvre_block(manoeuvre, t_ref, X_ref, Y_ref)])
+    lag = dynamics is driver_rhs
+    if lag:
+        x0 = np.concatenate([np.asarray(x0, float), [0.0]])
+    jac = driver_jac if lag else (jac10 if dynamics is rhs10 else None)
     if task == "tracking":
-        return Problem(dynamics, x0, tf, 2, running_cost=tracking_cost,
+        return Problem(dynamics, x0, tf, 2,
+                       running_cost=driver_tracking_cost if lag else tracking_cost,
                        inequality=control_bounds, inequality_weight=manoeuvre.bound_weight,
-                       params=p)
+                       params=p, dynamics_jacobian=jac)
     w = np.array([manoeuvre.corridor_weight] * 2 + [manoeuvre.bound_weight] * 4)
-    return Problem(dynamics, x0, tf, 2, running_cost=roll_cost, inequality=corridor_and_bounds,
-                   inequality_weight=w, final=exit_conditions if exit else None,
-                   final_weight=manoeuvre.exit_weight if exit else 0.0, params=p)
+    return Problem(dynamics, x0, tf, 2, running_cost=driver_roll_cost if lag else roll_cost,
+                   inequality=corridor_and_bounds, inequality_weight=w,
+                   final=exit_conditions if exit else None,
+                   final_weight=manoeuvre.exit_weight if exit else 0.0, params=p,
+                   dynamics_jacobian=jac)

@@ -28,7 +28,7 @@ from ..optimize import minimize
 from .cases import CASES, N, TAU, TF, Setting, build, passive, record
 from .claims import convergence_summary, corridor_metrics, metrics
 
-__all__ = ["run_case", "run", "load", "adams_order_accuracy", "lq_benchmark", "main"]
+__all__ = ["run_case", "run", "load", "window_test", "last_drop", "add_best_known", "adams_order_accuracy", "lq_benchmark", "main"]
 
 
 def _finite_check(rec, name):
@@ -57,15 +57,107 @@ def _strip(rec):
     return {k: v for k, v in rec.items() if k != "actuators"}
 
 
-def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progress=True,
-        figures=True, log=print):
-    """Run every case; write results.json, trajectories.npz and the figures to ``out``.
+def window_test(ftol, window):
+    """Callback for :func:`bptt.minimize`: True when the best cost fell by at most
+    ``ftol |J_best|`` over the last ``window`` iterations — the ``ftol``/``window``
+    test of ``minimize``, for methods that take only ``gtol`` (L-BFGS-B, iLQR)."""
+    best = []
 
-    All cases use Dai–Yuan with ``beta_max`` (default 1, the paper's safe value); the
-    convergence study repeats Fig. 1 with the other cap (1.2, the paper's faster one)
-    and with plain gradient descent at a constant rate. (Measured with 1.2 for every
-    case: Fig. 1 tracks better, rms 0.19 m at a peak a_y of 0.80 g, but that path is
-    beyond the wet road's grip and every controlled car of Figs. 2-5 spun.)
+    def stop(it, u, J, gn):
+        best.append(min(J, best[-1]) if best else J)
+        return len(best) > window and best[-1 - window] - best[-1] <= ftol * abs(best[-1])
+    return stop
+
+
+def last_drop(cost, frac=0.1):
+    """Relative fall of the best cost over the last ``frac`` of a run's iterations."""
+    J = np.minimum.accumulate(np.asarray(cost, float))
+    k = max(int(round((1 - frac) * (J.size - 1))), 0)
+    return float((J[k] - J[-1]) / abs(J[-1]))
+
+
+def _steer_rate(rec):
+    return float(np.max(np.abs(np.diff(np.degrees(rec["delta_f"])))) / TAU)
+
+
+def _chain(s, solve, tag, log):
+    """The seven cases in the order they depend on each other.
+
+    ``solve(name, disc) -> (OptimizeResult, wall, history)``. Figs. 2–5 replay the
+    front steering of this chain's Fig. 1 and track its reached path; Fig. 7
+    replays the same steering. Returns ``(metrics by case, records, Fig. 1 disc)``.
+    """
+    man, t = s.manoeuvre, s.t
+    XR, YR = man.reference(t)
+    ref0 = {"t": t, "X": XR, "Y": YR}
+    t_mid = man.X0 / man.U0
+    cases, recs = {}, {}
+
+    def one(name, act, mu, task, df, ref, exit=True, corridor=False):
+        disc = build(s, act, mu, task, df, ref, exit)
+        res, wall, hist = solve(name, disc)
+        rec = record(res.states, res.u, disc.t, disc.problem.params, act)
+        _finite_check(rec, name)
+        m = metrics(rec, ref if ref is not None else ref0, t_mid)
+        m.update(iterations=int(hist.size - 1), final_cost=float(res.cost),
+                 initial_cost=float(hist[0]), wall_time_s=round(wall, 2),
+                 status=res.status, message=res.message, success=bool(res.success),
+                 last10_drop=last_drop(hist), peak_steer_rate_deg_s=_steer_rate(rec))
+        if corridor:
+            m.update(corridor_metrics(rec, man))
+        cases[name] = m
+        recs[name] = _strip(rec)
+        recs[name + "_history"] = {"cost": hist}
+        log(f"{tag} {name}: J {m['initial_cost']:.5g} -> {m['final_cost']:.5g} in "
+            f"{m['iterations']} iterations, {wall:.1f} s ({res.status}); rms_ey "
+            f"{m['rms_ey_m']:.3f} m, peak a_y {m['peak_ay_g']:.3f} g, roll "
+            f"{m['peak_roll_deg']:.2f} deg")
+        return rec, disc
+
+    log(f"{tag} Fig. 1: ideal driver at mu = 1 (tracking)")
+    rec1, disc1 = one("fig1", "driver", 1.0, "tracking", None, None)
+    df1 = rec1["delta_f"][:N].copy()
+    ref1 = {"t": t, "X": rec1["X"], "Y": rec1["Y"]}
+    recs["reference"], recs["fig1_reached"] = ref0, ref1
+    p06 = passive(s, 0.6, df1)
+    cases["passive_mu06"] = metrics(p06, ref1, t_mid)
+    recs["passive_mu06"] = _strip(p06)
+    for name in ("fig2", "fig3", "fig4", "fig5"):
+        fig, act, mu, task, _, desc = CASES[name]
+        log(f"{tag} {fig}: {desc}")
+        one(name, act, mu, task, df1, ref1)
+    log(f"{tag} Fig. 6: roll minimisation, driver, mu = 1")
+    # from straight driving: warm-started from Fig. 1 the run stalled in a local minimum
+    # (measured: roll unchanged after 400 iterations)
+    one("fig6", "driver", 1.0, "roll", None, None, corridor=True)
+    log(f"{tag} Fig. 7: roll minimisation, TVD, mu = 1, steering from Fig. 1")
+    # corridor, no exit conditions: with the steering fixed, the TVD has too little
+    # authority to enforce (45), whose penalty then dominated (measured: roll unchanged)
+    one("fig7", "TVD", 1.0, "roll", df1, None, exit=False, corridor=True)
+    p10 = passive(s, 1.0, df1)
+    cases["passive_mu1"] = {**metrics(p10, ref0, t_mid), **corridor_metrics(p10, man)}
+    recs["passive_mu1"] = _strip(p10)
+    return cases, recs, disc1
+
+
+def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e-3, window=50,
+        max_converge=3000, progress=True, figures=True, log=print):
+    """Run every case twice; write results.json, trajectories.npz and the figures to ``out``.
+
+    1. **Budget** (the paper): Dai–Yuan + SuperSAB, ``M = iterations`` from
+       ``u = 0``, ``beta_max`` (default 1, the paper's safe value). Stored under
+       ``results["budget"]``, records ``budget_<case>``; claim 6 is judged here.
+    2. **Converged** (beyond the paper): each case warm-started from its budgeted
+       control and run on by L-BFGS-B with the same gradient until the best cost
+       falls by at most ``ftol`` (relative) over ``window`` iterations
+       (:func:`window_test`). Figs. 2–5 and 7 take the converged Fig. 1's
+       steering and path. Stored under ``results["cases"]``; claims 1–5 are
+       judged here.
+
+    The convergence study repeats the budgeted Fig. 1 with the other cap (1.2,
+    the paper's faster one) and with plain gradient descent at a constant rate.
+    If ``out/best_known.json`` (:mod:`bptt.reproduce.best`) holds the best costs
+    found for the same problems, each case gets ``best_known_cost`` and ``gap``.
     """
     os.makedirs(out, exist_ok=True)
     s = Setting(iterations=iterations, beta_max=beta_max)
@@ -73,68 +165,40 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     results = {"setting": {"tf": TF, "tau": TAU, "N": N, "order": s.order,
                            "jacobian": s.jacobian, "method": "dai-yuan + supersab",
                            "iterations": iterations, "beta_max": s.beta_max,
-                           "manoeuvre": {k: getattr(man, k) for k in man.__dataclass_fields__}},
-               "cases": {}}
-    recs = {}
-    t = s.t
-    XR, YR = man.reference(t)
-    ref0 = {"t": t, "X": XR, "Y": YR}
-    recs["reference"] = ref0
-    t_start = time.perf_counter()
+                           "converged": {"method": "l-bfgs-b (beyond the paper), warm start "
+                                                   "from the budgeted Dai-Yuan run",
+                                         "ftol": ftol, "window": window,
+                                         "max_iter": max_converge},
+                           "manoeuvre": {k: getattr(man, k) for k in man.__dataclass_fields__}}}
+    t_start, cpu_start = time.perf_counter(), time.process_time()
+    budget = {}
 
-    t_mid = man.X0 / man.U0
+    def solve_budget(name, disc):
+        t0 = time.perf_counter()
+        res = minimize(disc, np.zeros((N, 2)), method="dai-yuan", max_iter=iterations,
+                       beta_max=s.beta_max, progress=progress)
+        budget[name] = res
+        return res, time.perf_counter() - t0, np.asarray(res.history["cost"])
 
-    def done(name, rec, res, wall, ref, extra=None):
-        m = metrics(rec, ref, t_mid)
-        m.update(iterations=int(res.n_iter), final_cost=float(res.cost),
-                 initial_cost=float(res.history["cost"][0]), wall_time_s=round(wall, 2),
-                 message=res.message, success=bool(res.success))
-        if extra:
-            m.update(extra)
-        results["cases"][name] = m
-        recs[name] = _strip(rec)
-        recs[name + "_history"] = {"cost": res.history["cost"]}
-        log(f"{name}: J {m['initial_cost']:.5g} -> {m['final_cost']:.5g} in {m['iterations']} "
-            f"iterations, {wall:.1f} s; " + ", ".join(
-                f"{k}={v:.3g}" for k, v in m.items() if isinstance(v, float) and k.startswith(
-                    ("rms", "peak"))))
+    def solve_converged(name, disc):
+        b = budget[name]
+        t0 = time.perf_counter()
+        res = minimize(disc, b.u, method="l-bfgs-b", max_iter=max_converge,
+                       callback=window_test(ftol, window), progress=progress)
+        if res.status == "callback":
+            res.status = "converged"
+            res.message = (f"converged: the best cost fell by <= {ftol:g} (relative) over the "
+                           f"last {window} iterations, after {res.n_iter} L-BFGS-B iterations")
+        wall = time.perf_counter() - t0 + results["budget"][name]["wall_time_s"]
+        hist = np.concatenate([b.history["cost"], res.history["cost"][1:]])
+        return res, wall, hist
 
-    # Fig. 1: ideal driver, front steering optimised
-    log("Fig. 1: ideal driver at mu = 1 (tracking)")
-    rec1, res1, wall, disc1 = run_case(s, "driver", 1.0, "tracking", progress=progress,
-                                       label="fig1")
-    done("fig1", rec1, res1, wall, ref0)
-    df1 = rec1["delta_f"][:N].copy()
-    ref1 = {"t": t, "X": rec1["X"], "Y": rec1["Y"]}
-    recs["fig1_reached"] = ref1
+    results["budget"], rb, disc1 = _chain(s, solve_budget, "[budget M = %d]" % iterations, log)
+    results["cases"], rc, _ = _chain(s, solve_converged, "[converged]", log)
+    recs = {**rc, **{"budget_" + k: v for k, v in rb.items()}}
+    res1 = budget["fig1"]
 
-    # Figs. 2-5: mu = 0.6, steering replayed, reference = Fig. 1's trajectory
-    p06 = passive(s, 0.6, df1)
-    results["cases"]["passive_mu06"] = metrics(p06, ref1, t_mid)
-    recs["passive_mu06"] = _strip(p06)
-    for name in ("fig2", "fig3", "fig4", "fig5"):
-        fig, act, mu, task, _, desc = CASES[name]
-        log(f"{fig}: {desc}")
-        rec, res, wall, _ = run_case(s, act, mu, task, df1, ref1, progress=progress, label=name)
-        done(name, rec, res, wall, ref1)
-
-    # Figs. 6-7: roll minimisation with corridor (44) and exit conditions (45)
-    log("Fig. 6: roll minimisation, driver, mu = 1")
-    # from straight driving: warm-started from Fig. 1 the run stalled in a local minimum
-    # (measured: roll unchanged after 400 iterations)
-    rec6, res6, wall, _ = run_case(s, "driver", 1.0, "roll", progress=progress, label="fig6")
-    done("fig6", rec6, res6, wall, ref0, corridor_metrics(rec6, man))
-    log("Fig. 7: roll minimisation, TVD, mu = 1, steering from Fig. 1")
-    # corridor, no exit conditions: with the steering fixed, the TVD has too little
-    # authority to enforce (45), whose penalty then dominated (measured: roll unchanged)
-    rec7, res7, wall, _ = run_case(s, "TVD", 1.0, "roll", df1, progress=progress, label="fig7",
-                                   exit=False)
-    done("fig7", rec7, res7, wall, ref0, corridor_metrics(rec7, man))
-    p10 = passive(s, 1.0, df1)
-    results["cases"]["passive_mu1"] = {**metrics(p10, ref0, t_mid), **corridor_metrics(p10, man)}
-    recs["passive_mu1"] = _strip(p10)
-
-    # Convergence claim: plain gradient (constant eta) vs Dai-Yuan, and beta_max
+    # Convergence claim (budgeted Fig. 1): plain gradient (constant eta) vs Dai-Yuan, beta_max
     log(f"Convergence: gradient descent, constant eta, {gd_iterations} iterations")
     conv = {}
     u0 = np.zeros((N, 2))
@@ -155,9 +219,13 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     conv["dy_fig1"] = {"beta_max": s.beta_max, "cost": res1.history["cost"]}
     results["convergence"] = convergence_summary(conv, iterations)
     recs["convergence"] = {k: np.asarray(v["cost"]) for k, v in conv.items()}
+    recs["convergence"]["converged_fig1"] = rc["fig1_history"]["cost"]
     log("Claim 7: accuracy of the discrete optimum against the Adams order")
     results["adams_order"] = adams_order_accuracy()
     results["total_wall_time_s"] = round(time.perf_counter() - t_start, 1)
+    # the machine may be shared: the process's CPU time says what the run itself cost
+    results["total_cpu_time_s"] = round(time.process_time() - cpu_start, 1)
+    add_best_known(results, out)
 
     with open(os.path.join(out, "results.json"), "w") as fh:
         json.dump(results, fh, indent=1, default=float)
@@ -169,6 +237,29 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, progres
     log(f"wrote {out}/results.json, trajectories.npz and figures; "
         f"total {results['total_wall_time_s']} s")
     return results
+
+
+def add_best_known(results, out):
+    """Gap of every budgeted and converged case to the best cost found for the same
+    discrete problem (``out/best_known.json``, written by :mod:`bptt.reproduce.best`);
+    a file recorded from other converged runs (different start costs) is ignored."""
+    path = os.path.join(out, "best_known.json")
+    if not os.path.exists(path):
+        return
+    with open(path) as fh:
+        best = json.load(fh)
+    for name, b in best["cases"].items():
+        conv = results["cases"].get(name)
+        if conv is None or abs(b["start_cost"] - conv["final_cost"]) > 1e-9 * abs(b["start_cost"]):
+            continue
+        J = min(b["best_cost"], conv["final_cost"])
+        for part in ("cases", "budget"):
+            m = results[part][name]
+            if part == "budget" and name not in ("fig1", "fig6"):
+                continue   # Figs. 2-5, 7 of the budget chain solve other problems (Fig. 1's path)
+            m["best_known_cost"] = J
+            m["best_known_by"] = b["by"]
+            m["gap"] = float((m["final_cost"] - J) / abs(J))
 
 
 def lq_benchmark():
@@ -235,9 +326,15 @@ def main(argv=None):
                     help="plain-gradient iterations for the convergence claim")
     ap.add_argument("--beta-max", type=float, default=1.0,
                     help="cap of eq. (39) for every case (default 1)")
+    ap.add_argument("--ftol", type=float, default=1e-3,
+                    help="converged runs: relative fall of the best cost over --window")
+    ap.add_argument("--window", type=int, default=50, help="window of the --ftol test")
+    ap.add_argument("--max-converge", type=int, default=3000,
+                    help="converged runs: at most this many L-BFGS-B iterations")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
-    run(a.out, a.iterations, a.gd_iterations, a.beta_max, progress=not a.no_progress)
+    run(a.out, a.iterations, a.gd_iterations, a.beta_max, a.ftol, a.window, a.max_converge,
+        progress=not a.no_progress)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,133 @@
+"""The best cost the package finds for each converged case of :mod:`bptt.reproduce.runner`.
+
+    python -m bptt.reproduce.best --out results/
+
+Reads ``results.json`` and ``trajectories.npz`` of a converged run, rebuilds the
+same discrete problems (Figs. 2–5 and 7 with the stored Fig. 1 steering and
+path), and tries to beat each converged cost: L-BFGS-B run on far longer
+(``gtol`` off, until its line search fails), iLQR from that point (Gauss–Newton
+Riccati sweeps on the same Jacobians, :mod:`bptt.ilqr`), Dai–Yuan + SuperSAB
+run on from the converged control, and for the problems that start from
+``u = 0`` (Figs. 1, 6) L-BFGS-B restarted from ``u = 0``. Writes
+``best_known.json`` (per case: the cost it started from, the best found and by
+which run) and adds ``best_known_cost`` / ``gap`` to ``results.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from ..optimize import minimize
+from .cases import CASES, N, Setting, build
+from .runner import add_best_known, load
+
+__all__ = ["study", "speed_fig1", "reach", "main"]
+
+
+def _problems(results, recs):
+    st = results["setting"]
+    s = Setting(iterations=st["iterations"], beta_max=st["beta_max"])
+    df1 = recs["fig1"]["delta_f"][:N].copy()
+    ref1 = {k: recs["fig1_reached"][k] for k in ("t", "X", "Y")}
+    for name in ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7"):
+        _, act, mu, task, src, _ = CASES[name]
+        df = df1 if src == "fig1" else None
+        ref = ref1 if (task == "tracking" and src == "fig1") else None
+        yield name, src, build(s, act, mu, task, df, ref, exit=name != "fig7")
+
+
+def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, log=print):
+    results, recs = load(out)
+    best = {"runs": {"lbfgs_iter": lbfgs_iter, "ilqr_iter": ilqr_iter, "dy_iter": dy_iter},
+            "cases": {}}
+    for name, src, disc in _problems(results, recs):
+        u = np.ascontiguousarray(recs[name]["u"], float)
+        start = float(disc.cost(u))
+        stored = results["cases"][name]["final_cost"]
+        if abs(start - stored) > 1e-9 * abs(stored):
+            raise RuntimeError(f"{name}: rebuilt problem gives J = {start!r}, the stored run "
+                               f"{stored!r}; rerun python -m bptt.paper first")
+        tries = {}
+        t0 = time.perf_counter()
+        lb = minimize(disc, u, method="l-bfgs-b", max_iter=lbfgs_iter)
+        tries["l-bfgs-b, run on"] = lb.cost
+        il = minimize(disc, lb.u, method="ilqr", max_iter=ilqr_iter)
+        tries["l-bfgs-b, run on, then ilqr"] = il.cost
+        dy = minimize(disc, u, method="dai-yuan", max_iter=dy_iter,
+                      beta_max=results["setting"]["beta_max"])
+        tries["dai-yuan, run on"] = dy.cost
+        if src == "optimised":
+            r0 = minimize(disc, np.zeros_like(u), method="l-bfgs-b", max_iter=lbfgs_iter)
+            tries["l-bfgs-b from u = 0"] = r0.cost
+        by = min(tries, key=tries.get)
+        best["cases"][name] = {"start_cost": start, "best_cost": float(tries[by]), "by": by,
+                               "tries": {k: float(v) for k, v in tries.items()},
+                               "wall_time_s": round(time.perf_counter() - t0, 1)}
+        log(f"{name}: converged J = {start:.7g}; best {tries[by]:.7g} by {by} "
+            f"(gap {(start - tries[by]) / abs(tries[by]):.2e}); " +
+            ", ".join(f"{k}: {v:.7g}" for k, v in tries.items()))
+    with open(os.path.join(out, "best_known.json"), "w") as fh:
+        json.dump(best, fh, indent=1)
+    add_best_known(results, out)
+    with open(os.path.join(out, "results.json"), "w") as fh:
+        json.dump(results, fh, indent=1, default=float)
+    return best
+
+
+def reach(cost, times, J_best, rel):
+    """First iteration (and its time) at which the best cost is within ``rel`` of ``J_best``."""
+    J = np.minimum.accumulate(np.asarray(cost, float))
+    hit = np.flatnonzero(J <= J_best * (1 + rel))
+    if not hit.size:
+        return None, None
+    return int(hit[0]), float(times[hit[0]])
+
+
+def speed_fig1(out="results", dy_iter=2400, lbfgs_iter=1500, log=print):
+    """Fig. 1 from ``u = 0`` by the paper's method and by L-BFGS-B, run long:
+    cost histories against iterations and time (``speed_fig1.json``), so that the
+    converged chain's warm start can be measured against plain Dai–Yuan + SuperSAB."""
+    s = Setting()
+    disc = build(s, "driver", 1.0, "tracking", None, None)
+    u0 = np.zeros((N, 2))
+    runs = {}
+    for key, kw in (("dai-yuan + supersab", dict(method="dai-yuan", max_iter=dy_iter,
+                                                  beta_max=s.beta_max)),
+                    ("l-bfgs-b", dict(method="l-bfgs-b", max_iter=lbfgs_iter))):
+        t0 = time.perf_counter()
+        r = minimize(disc, u0, **kw)
+        wall = time.perf_counter() - t0
+        h = r.history
+        runs[key] = {"cost": [float(c) for c in h["cost"]],
+                     "time": [float(c) for c in np.asarray(h["time"]) - h["time"][0]],
+                     "n_eval": int(r.n_eval), "n_iter": int(r.n_iter), "wall_time_s": wall,
+                     "final_cost": float(r.cost), "status": r.status}
+        log(f"fig1 from u = 0, {key}: J = {r.cost:.7g} after {r.n_iter} iterations, {wall:.0f} s")
+    with open(os.path.join(out, "speed_fig1.json"), "w") as fh:
+        json.dump(runs, fh)
+    return runs
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m bptt.reproduce.best",
+                                 description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default="results")
+    ap.add_argument("--lbfgs-iter", type=int, default=1500)
+    ap.add_argument("--ilqr-iter", type=int, default=10)
+    ap.add_argument("--dy-iter", type=int, default=300)
+    ap.add_argument("--speed", action="store_true",
+                    help="instead: Fig. 1 from u = 0 by Dai-Yuan and L-BFGS-B, run long")
+    a = ap.parse_args(argv)
+    if a.speed:
+        speed_fig1(a.out)
+    else:
+        study(a.out, a.lbfgs_iter, a.ilqr_iter, a.dy_iter)
+
+
+if __name__ == "__main__":
+    main()
