@@ -6,7 +6,7 @@ Fails (exit 1) when
   * a chapter page shows a raw Markdown pipe table (`| a | b |` / `|---|---|`
     as text instead of an HTML <table>; code blocks and text outputs are not
     looked at);
-  * chapter 7's claims table (header: claim | measured | verdict) is not one
+  * chapter 7's claims table (header: claim | ... | verdict) is not one
     HTML table with one row per claim of the package's `claims(results)`,
     in the same order, each with a known verdict;
   * a page with a widget does not tell the reader that it needs a kernel.
@@ -26,7 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 BOOK = ROOT / "book"
 CLAIMS_PAGE = "notebooks/07_roll"
-CLAIMS_HEADER = ["claim", "measured", "verdict"]
+CLAIMS_HEADER = ("claim", "verdict")   # first header cell, and a column the verdict is in
 VERDICTS = {"holds", "partly", "does not"}
 WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
 STATE_MIME = "application/vnd.jupyter.widget-state+json"
@@ -180,22 +180,27 @@ def package_claims():
 def check_claims(page):
     """Problems with chapter 7's claims table, and its number of rows."""
     expected, source = package_claims()
-    found = [t for t in page.tables if t["head"] and [c.lower() for c in t["head"][0]] == CLAIMS_HEADER]
+    def is_claims(t):
+        head = [c.lower() for c in t["head"][0]] if t["head"] else []
+        return bool(head) and head[0] == CLAIMS_HEADER[0] and CLAIMS_HEADER[1] in head
+    found = [t for t in page.tables if is_claims(t)]
     if len(found) != 1:
-        return [f"{len(found)} HTML tables with header {' | '.join(CLAIMS_HEADER)} (want 1)"], 0, len(expected), source
+        return [f"{len(found)} HTML tables with a header 'claim | ... | verdict' (want 1)"], 0, len(expected), source
+    head = [c.lower() for c in found[0]["head"][0]]
+    col = head.index(CLAIMS_HEADER[1])
     rows = found[0]["body"]
     errs = []
     if len(rows) != len(expected):
         errs.append(f"{len(rows)} rows, but {source} gives {len(expected)} claims")
     for i, (row, claim) in enumerate(zip(rows, expected)):
-        if len(row) != 3:
-            errs.append(f"row {i + 1}: {len(row)} cells (a '|' in the text split a cell?): {row}")
+        if len(row) != len(head):
+            errs.append(f"row {i + 1}: {len(row)} cells, header has {len(head)} (a '|' in the text split a cell?)")
             continue
         want_id = claim.get("id", claim["claim"].split(" ")[0].rstrip("."))
         if not row[0].startswith(want_id):
             errs.append(f"row {i + 1}: claim {row[0][:40]!r}, expected {want_id!r}")
-        if row[2] not in VERDICTS or row[2] != claim["verdict"]:
-            errs.append(f"row {i + 1}: verdict {row[2]!r}, expected {claim['verdict']!r}")
+        if row[col] not in VERDICTS or row[col] != claim["verdict"]:
+            errs.append(f"row {i + 1}: verdict {row[col]!r}, expected {claim['verdict']!r}")
     return errs, len(rows), len(expected), source
 
 
