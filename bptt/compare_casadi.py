@@ -1,6 +1,7 @@
 """bptt against CasADi + IPOPT on identical discrete problems (beyond the paper).
 
-    python -m bptt.compare_casadi                       # both problems, 3 repeats
+    python -m bptt.compare_casadi                       # chain, parallel reactions
+    python -m bptt.compare_casadi --problem all         # + catalyst mixing, Euler LQ
     python -m bptt.compare_casadi --problem chain --repeats 5
     python -m bptt.compare_casadi --ipopt single:exact multiple:limited-memory
 
@@ -28,8 +29,8 @@ best cost any method found: for IPOPT's multiple-shooting iterates (which are
 not feasible until the end) the controls are simulated afterwards, outside the
 timing. bptt's numba kernels are warm (one untimed run first); CasADi's set-up
 (building the expressions and IPOPT's derivative functions) is timed
-separately and not included. Runs are interleaved over the methods and the
-median of the repeats is reported. One thread: run with
+separately and not included. Runs are interleaved over the methods; the
+median and the best of the repeats are reported (the ratio uses medians). One thread: run with
 ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1`` (set here if unset).
 
 CasADi is an optional dependency of this script only (``pip install casadi``);
@@ -47,7 +48,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_
 
 import numpy as np
 
-__all__ = ["PROBLEMS", "casadi_model", "check_costs", "ipopt_solver", "run_bptt", "run_ipopt",
+__all__ = ["PROBLEMS", "DEFAULT", "casadi_model", "check_costs", "ipopt_solver", "run_bptt", "run_ipopt",
            "compare", "main"]
 
 
@@ -94,12 +95,51 @@ def _chain_casadi(ca):
     return phi, F, Phi
 
 
+def _catalyst_casadi(ca):
+    def phi(x, u, t):
+        return ca.vertcat(u[0] * (10.0 * x[1] - x[0]),
+                          u[0] * (x[0] - 10.0 * x[1]) - (1.0 - u[0]) * x[1])
+
+    def F(x, u, t):                     # bound 0 <= u <= 1
+        g1, g2 = u[0] - 1.0, 0.0 - u[0]
+        return 1e3 * ca.fmax(g1, 0) * ca.fmax(g1, 0) + 1e3 * ca.fmax(g2, 0) * ca.fmax(g2, 0)
+
+    def Phi(x):
+        return x[0] + x[1] - 1.0
+    return phi, F, Phi
+
+
+#: the Euler-LQ problem of the tests (tests/conftest.py)
+_LQ = dict(A=[[0.0, 1.0], [-2.0, -0.3]], B=[[0.0], [1.0]], Q=np.diag([1.0, 0.1]),
+           R=[[0.05]], S=np.diag([2.0, 0.5]), x0=[1.0, -0.5], tf=2.0)
+
+
+def _lq_casadi(ca):
+    A, B, Q, R, S = (ca.DM(np.asarray(_LQ[k], float)) for k in "ABQRS")
+
+    def phi(x, u, t):
+        return ca.mtimes(A, x) + ca.mtimes(B, u)
+
+    def F(x, u, t):
+        return ca.dot(x, ca.mtimes(Q, x)) + ca.dot(u, ca.mtimes(R, u))
+
+    def Phi(x):
+        return ca.dot(x, ca.mtimes(S, x))
+    return phi, F, Phi
+
+
 def _bptt_problem(name):
     from . import examples
     if name == "parallel_reactions":
         return examples.parallel_reactions(u_max=5.0, weight=1e3), 1.0
     if name == "chain":
         return examples.oscillator_chain(), 0.0
+    if name == "catalyst":
+        return examples.catalyst_mixing(weight=1e3), 0.5
+    if name == "lq":
+        q = _LQ
+        return examples.linear_quadratic(q["A"], q["B"], q["Q"], q["R"], q["S"],
+                                         x0=np.array(q["x0"]), tf=q["tf"]), 0.0
     raise ValueError(f"unknown problem {name!r}; choose from {sorted(PROBLEMS)}")
 
 
@@ -107,7 +147,11 @@ def _bptt_problem(name):
 PROBLEMS = {
     "parallel_reactions": (_pr_casadi, 1000, "ddp"),   # curvature only in the dynamics
     "chain": (_chain_casadi, 2000, "ilqr"),            # tracking-like: Gauss-Newton suffices
+    "catalyst": (_catalyst_casadi, 1000, "ddp"),       # bang-singular-bang
+    "lq": (_lq_casadi, 2000, "ilqr"),                  # one Newton step is exact
 }
+#: what ``python -m bptt.compare_casadi`` runs by default (issue 11's two problems)
+DEFAULT = ("chain", "parallel_reactions")
 
 
 def casadi_model(name, ca):
@@ -254,12 +298,13 @@ def run_bptt(disc, u0, method, target=-np.inf, max_iter=3000):
     """
     from .ilqr import ddp, ilqr
     from .optimize import minimize
-    times, costs = [], []
+    times, costs, its = [], [], []
     ts = time.perf_counter()
 
     def cb(it, u, J, gn):
         times.append(time.perf_counter() - ts)
         costs.append(J)
+        its.append(it)                  # iterations so far, rejected steps included
         return J <= target
 
     if method in ("ilqr", "ddp"):
@@ -267,11 +312,14 @@ def run_bptt(disc, u0, method, target=-np.inf, max_iter=3000):
     else:
         res = minimize(disc, u0, method=method, max_iter=max_iter, callback=cb)
     k, t = _first_hit(costs, times, target)
-    return (None if k is None else k + 1), t, res.cost
+    return (None if k is None else its[k]), t, res.cost
 
 
 def run_ipopt(disc, solve, u0, target=-np.inf):
-    """One IPOPT run: ``(iterations, seconds)`` to the target, total time, final cost, status."""
+    """One IPOPT run: ``(iterations, seconds)`` to the target, total time, final cost, status.
+
+    The iteration callback also fires for IPOPT's starting point (iteration 0).
+    """
     Us, ts, total, n_it, status = solve(u0, disc.simulate(u0))
     costs = []
     for U in Us:                          # simulated afterwards, not timed
@@ -322,11 +370,11 @@ def compare(name, N=None, repeats=3, rtol=1e-6, ipopt=("multiple:exact",),
         for meth in bptt_methods:
             k, t, Jf = run_bptt(d, u0, meth, target, max_iter)
             hits[meth].append((k, t))
-            extra[meth].append(Jf)
+            extra[meth].append((Jf,))
         for spec, solve in solvers.items():
             k, t, total, n_it, Jf, status = run_ipopt(d, solve, u0, target)
             hits[f"IPOPT {spec}"].append((k, t))
-            extra[f"IPOPT {spec}"].append((total, n_it, status))
+            extra[f"IPOPT {spec}"].append((Jf, total, n_it, status))
     rows = []
     ref = None
     for lab in labels:
@@ -334,30 +382,36 @@ def compare(name, N=None, repeats=3, rtol=1e-6, ipopt=("multiple:exact",),
         ts = [t for _, t in hits[lab] if t is not None]
         row = {"problem": name, "N": N, "method": lab,
                "iterations": ks[0], "seconds": float(np.median(ts)) if ts else None,
-               "seconds_all": ts}
+               "best": float(np.min(ts)) if ts else None, "seconds_all": ts}
+        row["final_cost"] = extra[lab][0][0]     # at the target or at the end of the run
         if lab.startswith("IPOPT"):
-            row["ipopt_total"] = float(np.median([e[0] for e in extra[lab]]))
-            row["ipopt_iter"], row["ipopt_status"] = extra[lab][0][1], extra[lab][0][2]
+            row["ipopt_total"] = float(np.median([e[1] for e in extra[lab]]))
+            row["ipopt_iter"], row["ipopt_status"] = extra[lab][0][2], extra[lab][0][3]
         rows.append(row)
         if ref is None and row["seconds"] is not None:
             ref = row["seconds"]
-    out(f"  {'method':<26}{'iterations':>11}{'seconds':>10}{'x first':>9}   note")
+    out(f"  {'method':<26}{'iterations':>11}{'median s':>10}{'best s':>9}{'x first':>9}   note")
     for row in rows:
         it = "-" if row["iterations"] is None else str(row["iterations"])
-        sec = "not reached" if row["seconds"] is None else f"{row['seconds']:.3f}"
-        ratio = "" if row["seconds"] is None else f"{row['seconds'] / ref:.2f}"
-        note = ""
+        if row["seconds"] is None:
+            sec, best, ratio = "not", "reached", ""
+        else:
+            sec, best = f"{row['seconds']:.3f}", f"{row['best']:.3f}"
+            ratio = f"{row['seconds'] / ref:.2f}"
+        note = "" if row["seconds"] is not None else f"final J = {row['final_cost']:.10g}"
         if "ipopt_total" in row:
             note = (f"IPOPT to its tol: {row['ipopt_iter']} iterations, "
-                    f"{row['ipopt_total']:.3f} s, {row['ipopt_status']}")
-        out(f"  {row['method']:<26}{it:>11}{sec:>10}{ratio:>9}   {note}")
+                    f"{row['ipopt_total']:.3f} s, {row['ipopt_status']}, "
+                    f"J = {row['final_cost']:.10g}")
+        out(f"  {row['method']:<26}{it:>11}{sec:>10}{best:>9}{ratio:>9}   {note}")
     return rows
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bptt.compare_casadi",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--problem", choices=sorted(PROBLEMS) + ["all"], default="all")
+    ap.add_argument("--problem", choices=sorted(PROBLEMS) + ["default", "all"],
+                    default="default")
     ap.add_argument("--N", type=int, default=None)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--rtol", type=float, default=1e-6)
@@ -374,7 +428,7 @@ def main(argv=None):
         raise SystemExit("this comparison needs CasADi: pip install casadi") from None
     print(f"CasADi {casadi.__version__}; one thread; median of {a.repeats} interleaved repeats; "
           f"time to {a.rtol:g} of the best cost")
-    names = sorted(PROBLEMS) if a.problem == "all" else [a.problem]
+    names = {"all": sorted(PROBLEMS), "default": DEFAULT}.get(a.problem, [a.problem])
     for name in names:
         compare(name, a.N, a.repeats, a.rtol, tuple(a.ipopt), a.methods, a.max_iter)
 
