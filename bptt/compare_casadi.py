@@ -48,8 +48,8 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_
 
 import numpy as np
 
-__all__ = ["PROBLEMS", "DEFAULT", "casadi_model", "check_costs", "ipopt_solver", "run_bptt", "run_ipopt",
-           "compare", "main"]
+__all__ = ["PROBLEMS", "DEFAULT", "casadi_model", "check_costs", "ipopt_solver", "run_bptt",
+           "run_ipopt", "compare", "main"]
 
 
 # ---------------------------------------------------------------- the problems, twice
@@ -110,8 +110,8 @@ def _catalyst_casadi(ca):
 
 
 #: the Euler-LQ problem of the tests (tests/conftest.py)
-_LQ = dict(A=[[0.0, 1.0], [-2.0, -0.3]], B=[[0.0], [1.0]], Q=np.diag([1.0, 0.1]),
-           R=[[0.05]], S=np.diag([2.0, 0.5]), x0=[1.0, -0.5], tf=2.0)
+_LQ = {"A": [[0.0, 1.0], [-2.0, -0.3]], "B": [[0.0], [1.0]], "Q": np.diag([1.0, 0.1]),
+       "R": [[0.05]], "S": np.diag([2.0, 0.5]), "x0": [1.0, -0.5], "tf": 2.0}
 
 
 def _lq_casadi(ca):
