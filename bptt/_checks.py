@@ -49,6 +49,21 @@ ROLES = {
     "final": (VEC2, sig.VEC, "b(x, p) -> float64[::1]"),
     "dynamics_jacobian": (VEC4, sig.MAT, "J(x, u, t, p) -> float64[:, ::1] of shape "
                                          "(n_x, n_x + n_u)"),
+    "running_cost_gradient": (VEC4, sig.VEC, "dF0(x, u, t, p) -> float64[::1] of length "
+                                             "n_x + n_u"),
+    "inequality_jacobian": (VEC4, sig.MAT, "dg(x, u, t, p) -> float64[:, ::1] of shape "
+                                           "(n_g, n_x + n_u)"),
+    "equality_jacobian": (VEC4, sig.MAT, "dh(x, u, t, p) -> float64[:, ::1] of shape "
+                                         "(n_h, n_x + n_u)"),
+}
+#: derivative callables: their output shape, from the problem's sizes and the probed lengths
+_SHAPES = {
+    "dynamics_jacobian": (lambda pr, ln: (pr.n_x, pr.n_x + pr.n_u), "(n_x, n_x + n_u)"),
+    "running_cost_gradient": (lambda pr, ln: (pr.n_x + pr.n_u,), "(n_x + n_u,)"),
+    "inequality_jacobian": (lambda pr, ln: (ln.get("inequality", 0), pr.n_x + pr.n_u),
+                            "(n_g, n_x + n_u), n_g = len(inequality(...))"),
+    "equality_jacobian": (lambda pr, ln: (ln.get("equality", 0), pr.n_x + pr.n_u),
+                          "(n_h, n_x + n_u), n_h = len(equality(...))"),
 }
 _ARGS_TEXT = {4: "x, u, p C-contiguous float64 arrays and t a float64",
               2: "x, p C-contiguous float64 arrays"}
@@ -298,6 +313,7 @@ def probe(problem):
     times = (0.0, 0.5 * pr.tf, pr.tf)
     lengths = {"dynamics": pr.n_x}
     for name in ("dynamics", "running_cost", "inequality", "equality", "dynamics_jacobian",
+                 "running_cost_gradient", "inequality_jacobian", "equality_jacobian",
                  "terminal_cost", "final"):
         fn = getattr(pr, name)
         if fn is None:
@@ -313,11 +329,12 @@ def probe(problem):
                                           f"{pb._where(t)}") from out
                 continue
             first = t == 0.0
-            if name == "dynamics_jacobian":
-                want = (pr.n_x, pr.n_x + pr.n_u)
+            if name in _SHAPES:
+                shape, text = _SHAPES[name]
+                want = shape(pr, lengths)
                 if out.shape != want:
-                    raise ValueError(f"dynamics_jacobian must return shape {want} "
-                                     f"(n_x, n_x + n_u), got {out.shape} {pb._where(t)}")
+                    raise ValueError(f"{name} must return shape {want} {text}, got "
+                                     f"{out.shape} {pb._where(t)}")
             elif isinstance(out, np.ndarray):
                 if name in lengths and out.size != lengths[name]:
                     if name == "dynamics" and first:
@@ -385,10 +402,23 @@ def _evaluations(disc, xi, ui, t, stages, differentiate):
             ks = yield where, z, ui, t + c, slope
     if not differentiate:
         return
-    names = running if mode == K.ANALYTIC else slope
-    for where, xc, tc in centres:               # stages 4..2, then x(i), as the adjoint
+    names = slope
+    if mode == K.ANALYTIC:                      # as _kernels._point_columns
+        exact, names = [], []
+        for piece, deriv in (("running_cost", "running_cost_gradient"),
+                             ("equality", "equality_jacobian"),
+                             ("inequality", "inequality_jacobian")):
+            if piece in running:
+                if getattr(pr, deriv) is not None:
+                    exact += ([] if piece == "running_cost" else [piece]) + [deriv]
+                else:
+                    names.append(piece)
+    # x(i) first (the parallel Jacobians), then the stage points 4..2, as the adjoint
+    for where, xc, tc in centres[-1:] + centres[:-1]:
         if mode == K.ANALYTIC:
-            yield where, xc, ui, tc, ["dynamics_jacobian"]
+            yield where, xc, ui, tc, ["dynamics_jacobian"] + exact
+            if not names:
+                continue
         n = xc.size
         both = np.concatenate([xc, ui])
         for j, _, w, label in _fd_points(mode, both, "xu"):
@@ -400,10 +430,11 @@ def _check_output(pr, name, out):
     """None if ``out`` is what the kernel expects from ``name``, else (got, wanted)."""
     want = {"dynamics": pr.n_x, "inequality": pr.n_g, "equality": pr.n_h,
             "final": pr.n_b}.get(name)
-    if name == "dynamics_jacobian":
-        shape = (pr.n_x, pr.n_x + pr.n_u)
+    if name in _SHAPES:
+        shape, text = _SHAPES[name]
+        shape = shape(pr, {"inequality": pr.n_g, "equality": pr.n_h})
         if np.shape(out) != shape:
-            return f"an array of shape {np.shape(out)}", f"shape {shape} (n_x, n_x + n_u)"
+            return f"an array of shape {np.shape(out)}", f"shape {shape} {text}"
     elif want is not None and np.size(out) != want:
         what = "n_x = len(x0)" if name == "dynamics" else "its length at x0, t = 0"
         return f"an array of length {np.size(out)}", f"length {want} ({what})"

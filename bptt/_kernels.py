@@ -1,4 +1,4 @@
-"""Compiled kernels: forward pass, finite-difference Jacobians and the adjoint sweep.
+"""Compiled kernels: forward pass, basic Jacobians and the adjoint sweep.
 
 Every kernel has an explicit signature in which the user's callables are
 numba first-class function types (:mod:`bptt._signatures`), so the compiled
@@ -8,7 +8,20 @@ on-disk cache in later processes.
 Storage convention: the augmented state of eq. (13) is kept split, the
 physical part ``Xs[i]`` (length ``n``) and the cost state ``C[i]`` of
 eq. (11). Nothing depends on the cost state, so its Jacobian column is
-identically zero and is never computed.
+identically zero and is never computed. The basic Jacobians ``[X U]`` of
+eq. (36) at one point are stored by columns, ``B[j, :n] = d phi/d z_j`` and
+``B[j, n] = d F/d z_j`` for ``z = [x; u]`` (shape ``(n + m, n + 1)``).
+
+Parallel Jacobians: after the forward pass the N basic Jacobians are
+independent, so ``adjoint`` evaluates them first, on ``workers`` threads
+(:func:`_columns_parallel`: numba ``prange`` over contiguous blocks of steps,
+each block with its own scratch arrays and copy of ``p``), into a buffer of
+at most :data:`BUFFER_FLOATS` floats, and then runs the backward sweep
+serially over it. Every step's columns are computed by the same code and the
+sweep adds them up in a fixed order, so the results are bitwise independent
+of the number of threads, and bitwise those of the serial column-by-column
+sweep. (The thread count is not read inside the kernels: numba's
+``get_num_threads`` in compiled code defeats the on-disk cache.)
 
 Reliability: every array a user callable returns is checked for length at
 every call (one integer comparison; its dtype and layout are fixed when the
@@ -21,8 +34,16 @@ copy of ``p``, so a callable that writes into ``p`` cannot change the
 problem or later calls.
 """
 
+import os
+
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+# One parallel region per gradient, followed by serial work (the next forward pass):
+# idle OpenMP threads must sleep, not spin. A spinning worker doubled the wall time of
+# the serial forward pass after a gradient on a busy 2-core machine (numba's OpenMP
+# layer; read when the layer starts, so set before any parallel kernel runs).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC,
                           VECTOR_FN, float64, int64)
@@ -32,10 +53,19 @@ FORWARD, CENTRAL, ANALYTIC = 0, 1, 2
 _EPS = np.finfo(np.float64).eps
 H_FORWARD = np.sqrt(_EPS)
 H_CENTRAL = _EPS ** (1.0 / 3.0)
+#: pieces of the penalised running cost F of eq. (8), as bit flags: F0, the equality
+#: penalty sum K_h h^2 and the inequality penalty sum K_g g^2 H+(g)
+PART_F0, PART_H, PART_G = 1, 2, 4
+ALL_PARTS = PART_F0 | PART_H | PART_G
+#: most floats the Jacobian buffer of one ``adjoint`` call may hold (32 MB); longer
+#: horizons are swept in chunks of steps
+BUFFER_FLOATS = 1 << 22
 
 _FNS = (VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN)  # phi, F0, g, h
 _TERM = (TERMINAL_FN, FINAL_FN)                        # Phi0, b
-_TENSOR3 = float64[:, :, ::1]
+_DERIVS = (JACOBIAN_FN, VECTOR_FN, JACOBIAN_FN, JACOBIAN_FN)  # dphi, dF0, dg, dh
+_T3 = float64[:, :, ::1]
+_I64V = int64[::1]
 
 #: status of ``forward``/``adjoint``: -1 success, ``i >= 0`` a non-finite value at step i,
 #: ``failed_at(i)`` an exception (or a wrong output length) at step i
@@ -58,16 +88,16 @@ def failure_step(status: int):
 
 
 @njit(inline="always")
-def _running(F0, g, h, wg, wh, x, u, t, p):
-    """Penalised running cost F of eq. (8)."""
-    val = F0(x, u, t, p)
-    if wh.size:
+def _running_part(F0, g, h, wg, wh, parts, x, u, t, p):
+    """The pieces ``parts`` (``PART_*`` flags) of the penalised running cost F of eq. (8)."""
+    val = F0(x, u, t, p) if parts & PART_F0 else 0.0
+    if wh.size and parts & PART_H:
         hv = h(x, u, t, p)
         if hv.size != wh.size:
             raise CallableOutputError("equality returned an array of the wrong length")
         for k in range(hv.size):
             val += wh[k] * hv[k] * hv[k]
-    if wg.size:
+    if wg.size and parts & PART_G:
         gv = g(x, u, t, p)
         if gv.size != wg.size:
             raise CallableOutputError("inequality returned an array of the wrong length")
@@ -75,6 +105,12 @@ def _running(F0, g, h, wg, wh, x, u, t, p):
             if gv[k] >= 0.0:  # H+(g), eq. (10)
                 val += wg[k] * gv[k] * gv[k]
     return val
+
+
+@njit(inline="always")
+def _running(F0, g, h, wg, wh, x, u, t, p):
+    """Penalised running cost F of eq. (8)."""
+    return _running_part(F0, g, h, wg, wh, ALL_PARTS, x, u, t, p)
 
 
 @njit(inline="always")
@@ -95,6 +131,7 @@ def _slope_at(phi, F0, g, h, wg, wh, x, u, t, p, out):
     return _slope(phi, F0, g, h, wg, wh, x, u, t, p, out)
 
 
+
 @njit(inline="always")
 def _terminal(Phi0, b, wb, x, p):
     """Penalised terminal cost Phi of eq. (9)."""
@@ -106,17 +143,6 @@ def _terminal(Phi0, b, wb, x, p):
         for k in range(bv.size):
             val += wb[k] * bv[k] * bv[k]
     return val
-
-
-@njit(inline="always")
-def _jacobian(jac_fn, mode, x, u, t, p, nojac):
-    """The analytic ``[d phi/dx, d phi/du]`` at one point (``nojac`` unless ANALYTIC)."""
-    if mode != ANALYTIC:
-        return nojac
-    jac = jac_fn(x, u, t, p)
-    if jac.shape[0] != x.size or jac.shape[1] != x.size + u.size:
-        raise CallableOutputError("dynamics_jacobian returned an array of the wrong shape")
-    return jac
 
 
 @njit(inline="always")
@@ -145,73 +171,6 @@ def _rk4_stages(phi, F0, g, h, wg, wh, x, u, t, tau, p, f1, fc1, Z, K, Kc):
         for r in range(n):
             Z[s, r] = x[r] + c * K[s - 1, r]
         Kc[s] = _slope(phi, F0, g, h, wg, wh, Z[s], u, t + c, p, K[s])
-
-
-@njit
-def _column(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, j, jac, col, tmp):
-    """Column ``j`` of the augmented Jacobian ``[X U]`` (eq. (36)); returns the cost row entry.
-
-    ``j < n`` differentiates with respect to ``x[j]``, otherwise ``u[j-n]``.
-    ``x`` and ``u`` are perturbed in place and restored exactly. Forward
-    differences reuse the stored slope ``fb, fcb`` as base point; the step is
-    made representable, ``h = (x + h) - x``.
-    """
-    n = x.size
-    v = x if j < n else u
-    jj = j if j < n else j - n
-    v0 = v[jj]
-    scale = max(1.0, abs(v0))
-    if mode == FORWARD:
-        v[jj] = v0 + H_FORWARD * scale
-        hh = v[jj] - v0
-        fc = _slope(phi, F0, g, h, wg, wh, x, u, t, p, tmp)
-        v[jj] = v0
-        for r in range(n):
-            col[r] = (tmp[r] - fb[r]) / hh
-        return (fc - fcb) / hh
-    hc = H_CENTRAL * scale
-    v[jj] = v0 + hc
-    hp = v[jj] - v0
-    if mode == CENTRAL:
-        fcp = _slope(phi, F0, g, h, wg, wh, x, u, t, p, tmp)
-        v[jj] = v0 - hc
-        hm = v0 - v[jj]
-        fcm = _slope(phi, F0, g, h, wg, wh, x, u, t, p, col)
-        v[jj] = v0
-        for r in range(n):
-            col[r] = (tmp[r] - col[r]) / (hp + hm)
-        return (fcp - fcm) / (hp + hm)
-    # analytic dynamics rows, central differences for the (cheap) cost row
-    fcp = _running(F0, g, h, wg, wh, x, u, t, p)
-    v[jj] = v0 - hc
-    hm = v0 - v[jj]
-    fcm = _running(F0, g, h, wg, wh, x, u, t, p)
-    v[jj] = v0
-    for r in range(n):
-        col[r] = jac[r, j]
-    return (fcp - fcm) / (hp + hm)
-
-
-@njit
-def _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, lam, lamc, gx, gu,
-         col, tmp, nojac):
-    """Vector–Jacobian product ``[X U]^T [lam; lamc]`` at one point, column by column.
-
-    Adds into ``gx`` (length n) and ``gu`` (length m). No Jacobian is stored.
-    """
-    n = x.size
-    m = u.size
-    jac = _jacobian(jac_fn, mode, x, u, t, p, nojac)
-    for j in range(n + m):
-        fcj = _column(phi, F0, g, h, jac_fn, wg, wh, mode, x, u, t, p, fb, fcb, j, jac,
-                      col, tmp)
-        acc = fcj * lamc
-        for r in range(n):
-            acc += col[r] * lam[r]
-        if j < n:
-            gx[j] += acc
-        else:
-            gu[j - n] += acc
 
 
 @njit(int64(*_FNS, VEC, VEC, VEC, VEC, MAT, float64, VEC, MAT, VEC, MAT, VEC), cache=True)
@@ -302,10 +261,188 @@ def terminal_gradient(Phi0, b, wb, mode, x, p, out):
     return base
 
 
-@njit(int64(*_FNS, *_TERM, JACOBIAN_FN, VEC, VEC, VEC, VEC, int64, MAT, float64, VEC,
-            MAT, MAT, VEC, MAT, MAT), cache=True)
-def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, Fs, Fc,
-            Lam, G):
+@njit(inline="always")
+def _fd_column(phi, F0, g, h, wg, wh, mode, x, u, t, p, fb, fcb, j, col, tmp):
+    """Column ``j`` of the augmented Jacobian ``[X U]`` (eq. (36)) by forward or central
+    differences of the augmented slope (13); writes ``col``, returns the cost-row entry.
+
+    ``j < n`` differentiates with respect to ``x[j]``, otherwise ``u[j-n]``.
+    ``x`` and ``u`` are perturbed in place and restored exactly. Forward
+    differences reuse the stored slope ``fb, fcb`` as base point; the step is
+    made representable, ``h = (x + h) - x``.
+    """
+    n = x.size
+    v = x if j < n else u
+    jj = j if j < n else j - n
+    v0 = v[jj]
+    scale = max(1.0, abs(v0))
+    if mode == FORWARD:
+        v[jj] = v0 + H_FORWARD * scale
+        hh = v[jj] - v0
+        fc = _slope(phi, F0, g, h, wg, wh, x, u, t, p, tmp)
+        v[jj] = v0
+        for r in range(n):
+            col[r] = (tmp[r] - fb[r]) / hh
+        return (fc - fcb) / hh
+    hc = H_CENTRAL * scale
+    v[jj] = v0 + hc
+    hp = v[jj] - v0
+    fcp = _slope(phi, F0, g, h, wg, wh, x, u, t, p, tmp)
+    v[jj] = v0 - hc
+    hm = v0 - v[jj]
+    fcm = _slope(phi, F0, g, h, wg, wh, x, u, t, p, col)
+    v[jj] = v0
+    for r in range(n):
+        col[r] = (tmp[r] - col[r]) / (hp + hm)
+    return (fcp - fcm) / (hp + hm)
+
+
+@njit(inline="always")
+def _fd_cost_entry(F0, g, h, wg, wh, parts, x, u, t, p, j):
+    """Central difference of the pieces ``parts`` of F (eq. (8)) with respect to
+    ``z_j``, ``z = [x; u]``; ``x``, ``u`` are perturbed in place and restored exactly."""
+    n = x.size
+    v = x if j < n else u
+    jj = j if j < n else j - n
+    v0 = v[jj]
+    hc = H_CENTRAL * max(1.0, abs(v0))
+    v[jj] = v0 + hc
+    hp = v[jj] - v0
+    fcp = _running_part(F0, g, h, wg, wh, parts, x, u, t, p)
+    v[jj] = v0 - hc
+    hm = v0 - v[jj]
+    fcm = _running_part(F0, g, h, wg, wh, parts, x, u, t, p)
+    v[jj] = v0
+    return (fcp - fcm) / (hp + hm)
+
+
+@njit(inline="always")
+def _penalty_row(c, dc, w, one_sided, x, u, t, p, B, n):
+    """Adds the exact gradient of ``sum_k w_k c_k^2`` (``one_sided``: times H+(c_k),
+    eq. (10)), ``2 w_k c_k dc_k/dz``, into the cost row ``B[:, n]``."""
+    cv = c(x, u, t, p)
+    J = dc(x, u, t, p)
+    if cv.size != w.size:
+        if one_sided:
+            raise CallableOutputError("inequality returned an array of the wrong length")
+        raise CallableOutputError("equality returned an array of the wrong length")
+    if J.shape[0] != w.size or J.shape[1] != B.shape[0]:
+        if one_sided:
+            raise CallableOutputError("inequality_jacobian returned an array of the wrong shape")
+        raise CallableOutputError("equality_jacobian returned an array of the wrong shape")
+    for k in range(w.size):
+        if one_sided and cv[k] < 0.0:     # H+(g) = 0: no contribution
+            continue
+        ck = 2.0 * w[k] * cv[k]
+        for j in range(B.shape[0]):
+            B[j, n] += ck * J[k, j]
+
+
+@njit
+def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x, u, t, p,
+                   fb, fcb, B, col, tmp):
+    """The augmented basic Jacobian ``[X U]`` of eq. (36) at one point, by columns into ``B``.
+
+    FORWARD/CENTRAL: finite differences of the augmented slope (13) (the base
+    point of forward differences is the stored slope ``fb, fcb``). ANALYTIC:
+    the dynamics rows from ``dphi``; the cost row (the gradient of F, eq. (8))
+    exactly for the pieces in ``exact`` (``PART_*`` flags: ``dF0`` for F0, and
+    ``2 K_h h dh/dz``, ``2 K_g g H+(g) dg/dz`` for the penalties), plus central
+    differences of the pieces in ``fd``. ``x``, ``u`` are perturbed in place and
+    restored exactly; ``col``, ``tmp`` are scratch of length n.
+    """
+    n = x.size
+    nv = n + u.size
+    if mode != ANALYTIC:
+        for j in range(nv):
+            B[j, n] = _fd_column(phi, F0, g, h, wg, wh, mode, x, u, t, p, fb, fcb, j, col, tmp)
+            for r in range(n):
+                B[j, r] = col[r]
+        return
+    jac = dphi(x, u, t, p)
+    if jac.shape[0] != n or jac.shape[1] != nv:
+        raise CallableOutputError("dynamics_jacobian returned an array of the wrong shape")
+    for j in range(nv):
+        for r in range(n):
+            B[j, r] = jac[r, j]
+    if exact == 0:          # the cost row by central differences alone
+        for j in range(nv):
+            B[j, n] = _fd_cost_entry(F0, g, h, wg, wh, fd, x, u, t, p, j)
+        return
+    if exact & PART_F0:
+        d = dF0(x, u, t, p)
+        if d.size != nv:
+            raise CallableOutputError("running_cost_gradient returned an array of the wrong "
+                                      "length")
+        for j in range(nv):
+            B[j, n] = d[j]
+    else:
+        for j in range(nv):
+            B[j, n] = 0.0
+    if wh.size and exact & PART_H:
+        _penalty_row(h, dh, wh, False, x, u, t, p, B, n)
+    if wg.size and exact & PART_G:
+        _penalty_row(g, dg, wg, True, x, u, t, p, B, n)
+    if fd:
+        for j in range(nv):
+            B[j, n] += _fd_cost_entry(F0, g, h, wg, wh, fd, x, u, t, p, j)
+
+
+@njit(inline="always")
+def _accumulate(B, lam, lamc, gx, gu):
+    """Vector–Jacobian product ``[X U]^T [lam; lamc]`` from the columns ``B``, added into
+    ``gx`` (length n) and ``gu`` (length m), column by column in a fixed order."""
+    n = lam.size
+    for j in range(B.shape[0]):
+        acc = B[j, n] * lamc
+        for r in range(n):
+            acc += B[j, r] * lam[r]
+        if j < n:
+            gx[j] += acc
+        else:
+            gu[j - n] += acc
+
+
+@njit
+def _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U, tau,
+                   Xs, Fs, Fc, lo, hi, l0, B, status):
+    """One worker: the columns at steps ``lo..hi-1`` into ``B[l - l0]``, with its own
+    scratch and copy of ``p``; ``status[l - l0]`` is 1 where a callable raised, else 0."""
+    if hi <= lo:
+        return
+    n = Xs.shape[1]
+    m = U.shape[1]
+    pw = p.copy()
+    xw = np.empty(n)
+    uw = np.empty(m)
+    col = np.empty(n)
+    tmp = np.empty(n)
+    for l in range(lo, hi):
+        xw[:] = Xs[l]
+        uw[:] = U[l]
+        status[l - l0] = 0
+        try:
+            _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, xw, uw,
+                           l * tau, pw, Fs[l], Fc[l], B[l - l0], col, tmp)
+        except Exception:  # the caller replays step l
+            status[l - l0] = 1
+
+
+@njit(parallel=True)
+def _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U, tau,
+                      Xs, Fs, Fc, l0, l1, B, status, workers):
+    """The columns at steps ``l0..l1-1`` on ``workers`` contiguous blocks, in parallel."""
+    L = l1 - l0
+    for w in prange(workers):
+        _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U, tau,
+                       Xs, Fs, Fc, l0 + (w * L) // workers, l0 + ((w + 1) * L) // workers, l0,
+                       B, status)
+
+
+@njit(int64(*_FNS, *_TERM, *_DERIVS, VEC, VEC, VEC, VEC, int64, int64, int64, MAT, float64,
+            VEC, MAT, MAT, VEC, MAT, MAT, int64, int64), cache=True)
+def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exact, fd, U, tau,
+            a, Xs, Fs, Fc, Lam, G, workers, chunk):
     """Exact gradient of the discrete cost by a backward (adjoint) sweep, Sec. III.
 
     The row vector ``lam^T(i) = J_x~^T(N) D(i)`` of the paper's recursion
@@ -314,9 +451,13 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
     ``tau a_{i-l+1}`` (eq. (15)), so its adjoint is
     ``mu(l) = tau sum_i a_{i-l+1} lam(i+1)``; the cost state's adjoint is 1
     throughout. Start-up steps are differentiated through all four RK4
-    stages. Writes ``G`` (N x m) and the state adjoints ``Lam`` (N+1 x n);
-    returns -1, the step at which a non-finite adjoint appeared, or
-    ``failed_at(l)`` if step ``l`` raised (``l = N``: the terminal cost).
+    stages. The basic Jacobians at ``x(l)`` are evaluated first, on
+    ``workers`` threads, for chunks of at most ``chunk`` steps; the stage
+    points of the start-up steps are differentiated in the sweep. Writes ``G``
+    (N x m) and the state adjoints ``Lam`` (N+1 x n); returns -1, the step at
+    which a non-finite adjoint appeared, or ``failed_at(l)`` if step ``l``
+    raised (``l = N``: the terminal cost) -- the same status as a sweep that
+    evaluates each Jacobian when it reaches it.
     """
     N, m = U.shape
     n = Xs.shape[1]
@@ -327,6 +468,10 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
         terminal_gradient(Phi0, b, wb, tmode, Xs[N], p, Lam[N])
     except Exception:
         return failed_at(N)
+    chunk = max(1, min(chunk, N))
+    B = np.empty((chunk, n + m, n + 1))
+    status = np.zeros(chunk, np.int64)
+    Bs = np.empty((n + m, n + 1))   # columns at an RK4 stage point
     xw = np.empty(n)
     uw = np.empty(m)
     col = np.empty(n)
@@ -340,92 +485,129 @@ def adjoint(phi, F0, g, h, Phi0, b, jac_fn, wg, wh, wb, p, mode, U, tau, a, Xs, 
     kb = np.empty((4, n))   # stage-slope adjoints (physical part)
     kbc = np.empty(4)       # stage-slope adjoints (cost part)
     zb = np.empty(n)
-    nojac = np.empty((0, 0))  # placeholder Jacobian when not analytic: allocated once
     w6, w3 = tau / 6.0, tau / 3.0
-    for l in range(N - 1, -1, -1):
-        t = l * tau
-        mu[:] = 0.0
-        muc = 0.0
-        for i in range(max(l, k - 1), min(l + k - 1, N - 1) + 1):
-            c = tau * a[i - l]
-            for r in range(n):
-                mu[r] += c * Lam[i + 1, r]
-            muc += c
-        gx[:] = 0.0
-        gu[:] = 0.0
-        xw[:] = Xs[l]
-        uw[:] = U[l]
-        try:
+    l1 = N
+    while l1 > 0:
+        l0 = max(0, l1 - chunk)
+        _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U,
+                          tau, Xs, Fs, Fc, l0, l1, B, status, workers)
+        stop = l0 - 1           # the sweep of this chunk ends above the last step that raised
+        for l in range(l1 - 1, l0 - 1, -1):
+            if status[l - l0]:
+                stop = l
+                break
+        for l in range(l1 - 1, stop, -1):
+            t = l * tau
+            mu[:] = 0.0
+            muc = 0.0
+            for i in range(max(l, k - 1), min(l + k - 1, N - 1) + 1):
+                c = tau * a[i - l]
+                for r in range(n):
+                    mu[r] += c * Lam[i + 1, r]
+                muc += c
+            gx[:] = 0.0
+            gu[:] = 0.0
+            Bl = B[l - l0]
             if l >= k - 1:
-                _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, Fs[l], Fc[l], mu, muc,
-                     gx, gu, col, tmp, nojac)
+                _accumulate(Bl, mu, muc, gx, gu)
                 for r in range(n):
                     Lam[l, r] = Lam[l + 1, r] + gx[r]
             else:
                 # RK4 step l (eq. (15) start-up): reverse through stages 4..1.
-                _rk4_stages(phi, F0, g, h, wg, wh, xw, uw, t, tau, p, Fs[l], Fc[l], Z, K, Kc)
+                xw[:] = Xs[l]
+                uw[:] = U[l]
                 lamn = Lam[l + 1]
-                for r in range(n):
-                    kb[3, r] = w6 * lamn[r]
-                kbc[3] = w6
-                for s in range(3, 0, -1):
-                    ts = t + (0.5 * tau if s < 3 else tau)
-                    zb[:] = 0.0
-                    xw[:] = Z[s]
-                    _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, ts, p, K[s], Kc[s],
-                         kb[s], kbc[s], zb, gu, col, tmp, nojac)
+                try:
+                    _rk4_stages(phi, F0, g, h, wg, wh, xw, uw, t, tau, p, Fs[l], Fc[l], Z, K,
+                                Kc)
                     for r in range(n):
-                        gx[r] += zb[r]
-                    cs = tau if s == 3 else 0.5 * tau   # z_{s+1} = x + cs * k_s
-                    wl = w3 if s > 1 else w6
-                    for r in range(n):
-                        kb[s - 1, r] = wl * lamn[r] + cs * zb[r]
-                    kbc[s - 1] = wl
+                        kb[3, r] = w6 * lamn[r]
+                    kbc[3] = w6
+                    for s in range(3, 0, -1):
+                        ts = t + (0.5 * tau if s < 3 else tau)
+                        zb[:] = 0.0
+                        xw[:] = Z[s]
+                        _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact,
+                                       fd, xw, uw, ts, p, K[s], Kc[s], Bs, col, tmp)
+                        _accumulate(Bs, kb[s], kbc[s], zb, gu)
+                        for r in range(n):
+                            gx[r] += zb[r]
+                        cs = tau if s == 3 else 0.5 * tau   # z_{s+1} = x + cs * k_s
+                        wl = w3 if s > 1 else w6
+                        for r in range(n):
+                            kb[s - 1, r] = wl * lamn[r] + cs * zb[r]
+                        kbc[s - 1] = wl
+                except Exception:  # the caller replays step l (only real calls in the block)
+                    return failed_at(l)
                 # stage 1 sits at x(l): merge it with the Adams-history adjoint mu(l)
                 for r in range(n):
                     kb[0, r] += mu[r]
                 kbc[0] += muc
-                xw[:] = Xs[l]
-                _vjp(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, Fs[l], Fc[l], kb[0],
-                     kbc[0], gx, gu, col, tmp, nojac)
+                _accumulate(Bl, kb[0], kbc[0], gx, gu)
                 for r in range(n):
                     Lam[l, r] = lamn[r] + gx[r]
-        except Exception:  # the caller replays step l (only real calls in the block)
-            return failed_at(l)
-        for j in range(m):
-            G[l, j] = gu[j]
-        if not (_all_finite(Lam[l]) and _all_finite(gu)):
+            for j in range(m):
+                G[l, j] = gu[j]
+            if not (_all_finite(Lam[l]) and _all_finite(gu)):
+                return l
+        if stop >= l0:
+            return failed_at(stop)
+        l1 = l0
+    return OK
+
+
+@njit(int64(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, MAT, float64, MAT, MAT, VEC,
+            _T3, _I64V, int64), cache=True)
+def step_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, p, mode, exact, fd, U, tau, Xs, Fs,
+                 Fc, B, status, workers):
+    """The basic Jacobians of eq. (36) at every step, ``B[l]`` as in :func:`adjoint`
+    (bitwise), on ``workers`` threads. Returns the last step that raised, or -1."""
+    N = U.shape[0]
+    _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p.copy(), U,
+                      tau, Xs, Fs, Fc, 0, N, B, status, workers)
+    for l in range(N - 1, -1, -1):
+        if status[l]:
             return l
     return -1
+
+
+@njit(int64(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, VEC, VEC, float64, VEC,
+            float64, MAT), cache=True)
+def point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, p, mode, exact, fd, x, u, t, fb,
+                  fcb, B):
+    """Basic Jacobians at one point by columns, ``B`` (n + m, n + 1) as in :func:`adjoint`
+    (bitwise the columns the sweep uses), for the teaching recursion (28)–(32)."""
+    n = x.size
+    _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x.copy(),
+                   u.copy(), t, p.copy(), fb, fcb, B, np.empty(n), np.empty(n))
+    return 0
 
 
 @njit(int64(*_FNS, JACOBIAN_FN, VEC, VEC, VEC, int64, VEC, VEC, float64, VEC, float64,
             MAT, MAT, MAT, MAT), cache=True)
 def point_jacobian(phi, F0, g, h, jac_fn, wg, wh, p, mode, x, u, t, fb, fcb, JX, JU,
                    JcX, JcU):
-    """Basic Jacobians ``X = df/dx``, ``U = df/du`` at one point, eq. (36).
+    """Basic Jacobians ``X = df/dx``, ``U = df/du`` at one point, eq. (36), stored densely:
+    ``JX`` (n x n), ``JU`` (n x m) the dynamics rows, ``JcX``/``JcU`` (1 x n, 1 x m) the
+    cost-state row.
 
-    Same columns as the adjoint sweep uses (bitwise), stored densely for the
-    teaching recursion (28)–(32). ``JX`` (n x n), ``JU`` (n x m) hold the
-    dynamics rows; ``JcX``/``JcU`` (1 x n, 1 x m) the cost-state row.
+    The cost row is by differences in every mode (central with ANALYTIC): no
+    derivative callables of the running cost. Kept with this signature for
+    :mod:`bptt._ilqr_kernels`; :func:`point_columns` takes them.
     """
     n = x.size
     m = u.size
-    xw = x.copy()
-    uw = u.copy()
-    p = p.copy()
-    col = np.empty(n)
-    tmp = np.empty(n)
-    jac = _jacobian(jac_fn, mode, xw, uw, t, p, np.empty((0, 0)))
+    B = np.empty((n + m, n + 1))
+    # dF0, dg, dh are never called with exact = 0: phi and jac_fn only fill their types
+    _point_columns(phi, F0, g, h, jac_fn, phi, jac_fn, jac_fn, wg, wh, mode, 0, ALL_PARTS,
+                   x.copy(), u.copy(), t, p.copy(), fb, fcb, B, np.empty(n), np.empty(n))
     for j in range(n + m):
-        fcj = _column(phi, F0, g, h, jac_fn, wg, wh, mode, xw, uw, t, p, fb, fcb, j, jac,
-                      col, tmp)
         if j < n:
-            JX[:, j] = col
-            JcX[0, j] = fcj
+            JX[:, j] = B[j, :n]
+            JcX[0, j] = B[j, n]
         else:
-            JU[:, j - n] = col
-            JcU[0, j - n] = fcj
+            JU[:, j - n] = B[j, :n]
+            JcU[0, j - n] = B[j, n]
     return 0
 
 

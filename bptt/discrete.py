@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from . import _checks
@@ -44,7 +46,8 @@ class Trajectory:
     cost: float
 
 
-def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forward"):
+def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forward",
+               threads=None):
     """Discretise ``problem`` on ``N`` equal steps ``tau = tf / N``.
 
     Parameters
@@ -59,9 +62,17 @@ def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forwar
     jacobian : {"forward", "central", "analytic"}
         How the basic Jacobians ``X(i), U(i)`` of eq. (36) are formed:
         finite differences, or ``problem.dynamics_jacobian`` for the dynamics
-        rows (the cost row then by central differences).
+        rows and, for the cost row, ``problem.running_cost_gradient``,
+        ``inequality_jacobian`` and ``equality_jacobian`` where given (central
+        differences of the pieces of F without one).
+    threads : int or None
+        Threads that evaluate the basic Jacobians of a gradient in parallel
+        (the backward sweep itself is serial). None: numba's current thread
+        count (``numba.get_num_threads()``, all cores unless ``NUMBA_NUM_THREADS``
+        or ``numba.set_num_threads`` say otherwise). Results are bitwise the
+        same for every thread count.
     """
-    return Discretization(problem, N, order, jacobian)
+    return Discretization(problem, N, order, jacobian, threads)
 
 
 class Discretization:
@@ -73,7 +84,8 @@ class Discretization:
     not depend on which method ran before.
     """
 
-    def __init__(self, problem: Problem, N: int, order: int = 1, jacobian: str = "forward"):
+    def __init__(self, problem: Problem, N: int, order: int = 1, jacobian: str = "forward",
+                 threads=None):
         if not isinstance(problem, Problem):
             raise TypeError(f"problem must be a bptt.Problem, got {type(problem).__name__}")
         self.order = check_order(order)
@@ -89,12 +101,24 @@ class Discretization:
         self.N = int(N)
         self.jacobian = jacobian
         self._mode = _JACOBIANS[jacobian]
+        self.threads = threads
         _checks.check_memory(self.N, problem.n_x, problem.n_u)
         self.tau = problem.tf / self.N
         self.t = np.arange(self.N + 1) * self.tau
         self.coefficients = adams_bashforth_coefficients(self.order)
         self.n_x, self.n_u = problem.n_x, problem.n_u
         self._fns = problem.functions()
+        self._derivs = problem.derivatives()
+        # pieces of F (eq. (8)) with an exact derivative / by central differences (analytic)
+        exact = fd = 0
+        for part, fn, deriv in ((K.PART_F0, problem.running_cost, problem.running_cost_gradient),
+                                (K.PART_H, problem.equality, problem.equality_jacobian),
+                                (K.PART_G, problem.inequality, problem.inequality_jacobian)):
+            if fn is not None:
+                exact, fd = (exact | part, fd) if deriv is not None else (exact, fd | part)
+        self._parts = (exact, fd)
+        # steps per chunk of the Jacobian buffer (n + m columns of n + 1 entries per step)
+        self._chunk = max(1, K.BUFFER_FLOATS // ((self.n_x + self.n_u) * (self.n_x + 1)))
 
     # -- inputs --------------------------------------------------------------
     def check_u(self, u) -> np.ndarray:
@@ -160,14 +184,44 @@ class Discretization:
         return self.trajectory(u).cost
 
     # -- backward pass -----------------------------------------------------------
+    @property
+    def threads(self):
+        """Threads of the parallel Jacobians (None: numba's current count); settable."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value):
+        self._threads = _check_threads(value)
+
+    def _workers(self) -> int:
+        """Threads for the parallel Jacobians: ``threads``, or numba's current count."""
+        return self._threads if self._threads is not None else numba.get_num_threads()
+
+    @contextmanager
+    def _parallel(self):
+        """numba's thread count set to the worker count for one kernel call (no idle
+        threads waiting in the pool), restored afterwards; yields the worker count."""
+        old = numba.get_num_threads()
+        workers = self._workers()
+        if workers == old:
+            yield workers
+            return
+        numba.set_num_threads(workers)
+        try:
+            yield workers
+        finally:
+            numba.set_num_threads(old)
+
     def _adjoint(self, tr: Trajectory):
         pr = self.problem
         G = np.empty((self.N, self.n_u))
         lam = np.empty((self.N + 1, self.n_x))
         phi, F0, g, h, Phi0, b, jac = self._fns
-        status = K.adjoint(phi, F0, g, h, Phi0, b, jac, pr.inequality_weight,
-                           pr.equality_weight, pr.final_weight, pr.params, self._mode, tr.u,
-                           self.tau, self.coefficients, tr.x, tr.f, tr.fc, lam, G)
+        with self._parallel() as workers:
+            status = K.adjoint(phi, F0, g, h, Phi0, b, jac, *self._derivs, pr.inequality_weight,
+                               pr.equality_weight, pr.final_weight, pr.params, self._mode,
+                               *self._parts, tr.u, self.tau, self.coefficients, tr.x, tr.f,
+                               tr.fc, lam, G, workers, self._chunk)
         if status >= 0:
             raise NonFiniteError(f"the adjoint became non-finite at step {status} "
                                  f"(t = {status * self.tau:.6g})")
@@ -205,39 +259,54 @@ class Discretization:
         return self._adjoint(self.trajectory(u))[1]
 
     # -- pieces of the gradient, for the teaching recursion and second-order methods --
+    def _kernel_args(self):
+        # callables, derivative callables, weights and parameters of the Jacobian kernels
+        phi, F0, g, h, wg, wh = self._args()
+        return (phi, F0, g, h, self._fns[6], *self._derivs, wg, wh, self.problem.params,
+                self._mode, *self._parts)
+
+    def _split(self, B):
+        """Columns ``B`` (..., n+m, n+1) of eq. (36) as augmented ``X`` (..., n+1, n+1) and
+        ``U`` (..., n+1, m); the last column of ``X`` (cost state) is zero."""
+        n = self.n_x
+        X = np.zeros(B.shape[:-2] + (n + 1, n + 1))
+        X[..., :n] = np.swapaxes(B[..., :n, :], -1, -2)
+        U = np.ascontiguousarray(np.swapaxes(B[..., n:, :], -1, -2))
+        return X, U
+
     def point_jacobian(self, x, u, t, f, fc):
         """Augmented basic Jacobians at one point, eq. (36): ``X`` (n+1, n+1), ``U`` (n+1, m).
 
         ``f, fc`` is the slope at ``(x, u, t)`` (the base point of forward
-        differences). The last column of ``X`` (cost state) is zero.
+        differences). The last column of ``X`` (cost state) is zero. Bitwise
+        the Jacobians the adjoint sweep uses.
         """
-        n, m = self.n_x, self.n_u
-        JX, JU = np.empty((n, n)), np.empty((n, m))
-        JcX, JcU = np.empty((1, n)), np.empty((1, m))
-        phi, F0, g, h, wg, wh = self._args()
+        B = np.empty((self.n_x + self.n_u, self.n_x + 1))
         try:
-            K.point_jacobian(phi, F0, g, h, self._fns[6], wg, wh, self.problem.params, self._mode, np.ascontiguousarray(x, dtype=np.float64),
-                             np.ascontiguousarray(u, dtype=np.float64), float(t),
-                             np.ascontiguousarray(f, dtype=np.float64), float(fc), JX, JU, JcX, JcU)
+            K.point_columns(*self._kernel_args(), np.ascontiguousarray(x, dtype=np.float64),
+                            np.ascontiguousarray(u, dtype=np.float64), float(t),
+                            np.ascontiguousarray(f, dtype=np.float64), float(fc), B)
         except Exception as exc:
             raise _checks.point_failure(self, "point_jacobian", x, u, float(t), exc) from exc
-        X, U = np.zeros((n + 1, n + 1)), np.empty((n + 1, m))
-        X[:n, :n], X[n, :n] = JX, JcX[0]
-        U[:n], U[n] = JU, JcU[0]
-        return X, U
+        return self._split(B)
 
     def jacobians(self, u):
-        """Basic augmented Jacobians at every ``(x(i), u(i))``, eq. (36).
+        """Basic augmented Jacobians at every ``(x(i), u(i))``, eq. (36), evaluated in
+        parallel as in the gradient (bitwise the same).
 
         Returns ``X`` (N, n+1, n+1) and ``U`` (N, n+1, m) of the augmented
         slope ``f = [phi; F]``; the last column of ``X`` (cost state) is zero.
         """
         tr = self.trajectory(u)
-        X = np.empty((self.N, self.n_x + 1, self.n_x + 1))
-        U = np.empty((self.N, self.n_x + 1, self.n_u))
-        for i in range(self.N):
-            X[i], U[i] = self.point_jacobian(tr.x[i], tr.u[i], self.t[i], tr.f[i], tr.fc[i])
-        return X, U
+        B = np.empty((self.N, self.n_x + self.n_u, self.n_x + 1))
+        status = np.zeros(self.N, dtype=np.int64)
+        with self._parallel() as workers:
+            step = K.step_columns(*self._kernel_args(), tr.u, self.tau, tr.x, tr.f, tr.fc, B,
+                                  status, workers)
+        if step >= 0:
+            raise _checks.point_failure(self, "jacobians", tr.x[step], tr.u[step],
+                                        float(self.t[step]), RuntimeError("jacobians"))
+        return self._split(B)
 
     def rk4_stages(self, tr: Trajectory, i: int):
         """Stage points ``Z`` (4, n), slopes ``K`` (4, n) and cost slopes ``Kc`` (4,) of the
@@ -265,5 +334,18 @@ class Discretization:
         return out
 
     def __repr__(self):
+        threads = "" if self.threads is None else f", threads={self.threads}"
         return (f"Discretization(N={self.N}, order={self.order}, tau={self.tau:.4g}, "
-                f"jacobian={self.jacobian!r}, {self.problem!r})")
+                f"jacobian={self.jacobian!r}{threads}, {self.problem!r})")
+
+
+def _check_threads(threads):
+    """``threads`` of :func:`discretize`: None or an int in 1..NUMBA_NUM_THREADS."""
+    if threads is None:
+        return None
+    most = numba.config.NUMBA_NUM_THREADS
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) \
+            or not 1 <= threads <= most:
+        raise ValueError(f"threads must be None or an integer from 1 to {most} "
+                         f"(numba.config.NUMBA_NUM_THREADS), got {threads!r}")
+    return int(threads)

@@ -22,6 +22,10 @@ from . import _signatures as sig
 
 __all__ = ["Problem"]
 
+#: optional derivative callable -> the callable it differentiates
+DERIVATIVES = {"running_cost_gradient": "running_cost", "inequality_jacobian": "inequality",
+               "equality_jacobian": "equality"}
+
 
 def _as_finite_vector(value, name: str) -> np.ndarray:
     try:
@@ -89,6 +93,16 @@ class Problem:
         parameters: the kernels are compiled for ``float64[::1]``).
     dynamics_jacobian : numba function ``(x, u, t, p) -> array (n_x, n_x + n_u)``, optional
         Analytic ``[d phi/dx, d phi/du]`` for ``discretize(..., jacobian="analytic")``.
+    running_cost_gradient : numba function ``(x, u, t, p) -> array (n_x + n_u,)``, optional
+        Exact ``[dF0/dx, dF0/du]`` of the integrand of eq. (1).
+    inequality_jacobian, equality_jacobian : numba functions ``(x, u, t, p) -> array
+        (n_g, n_x + n_u)`` and ``(n_h, n_x + n_u)``, optional
+        Exact ``[dg/dx, dg/du]`` and ``[dh/dx, dh/du]`` of the constraints.
+        With ``jacobian="analytic"`` the cost row of the basic Jacobians (eq. (36):
+        the gradient of the penalised F of eq. (8)) is then assembled exactly,
+        ``dF0 + sum 2 K_h h dh + sum 2 K_g g H+(g) dg``; a piece (F0, the equality
+        or the inequality penalty) without its derivative is differentiated by
+        central differences. Each needs the function it differentiates.
 
     All callables must be ``@numba.njit`` functions taking C-contiguous
     float64 arrays (and ``t`` a float64) and returning a float64 or a fresh
@@ -103,7 +117,8 @@ class Problem:
     def __init__(self, dynamics, x0, tf, n_u, running_cost=None, terminal_cost=None,
                  inequality=None, equality=None, final=None, inequality_weight=1e3,
                  equality_weight=1e3, final_weight=1e3, params=None,
-                 dynamics_jacobian=None):
+                 dynamics_jacobian=None, running_cost_gradient=None, inequality_jacobian=None,
+                 equality_jacobian=None):
         self.x0 = _as_finite_vector(x0, "x0")
         if self.x0.size == 0:
             raise ValueError("x0 must have at least one state, got an empty array")
@@ -136,6 +151,14 @@ class Problem:
         self.equality = _check_jitted(equality, "equality")
         self.final = _check_jitted(final, "final")
         self.dynamics_jacobian = _check_jitted(dynamics_jacobian, "dynamics_jacobian")
+        self.running_cost_gradient = _check_jitted(running_cost_gradient,
+                                                   "running_cost_gradient")
+        self.inequality_jacobian = _check_jitted(inequality_jacobian, "inequality_jacobian")
+        self.equality_jacobian = _check_jitted(equality_jacobian, "equality_jacobian")
+        for deriv, base in DERIVATIVES.items():
+            if getattr(self, deriv) is not None and getattr(self, base) is None:
+                raise ValueError(f"{deriv} is given but {base} is not: it differentiates "
+                                 f"{base}; pass {base}= too, or drop {deriv}")
 
         for name in _checks.ROLES:
             fn = getattr(self, name)
@@ -159,12 +182,22 @@ class Problem:
                 pick(self.final, sig.no_final),
                 pick(self.dynamics_jacobian, sig.no_jacobian))
 
+    def derivatives(self):
+        """The derivative callables of the running cost, ``(dF0, dg, dh)`` in kernel
+        order, with package defaults (never called) for absent ones."""
+        def pick(fn, default):
+            return default if fn is None else fn
+        return (pick(self.running_cost_gradient, sig.no_constraint),
+                pick(self.inequality_jacobian, sig.no_jacobian),
+                pick(self.equality_jacobian, sig.no_jacobian))
+
     def with_params(self, params) -> "Problem":
         """A copy of this problem with other parameters (same callables and weights)."""
         return Problem(self.dynamics, self.x0, self.tf, self.n_u, self.running_cost,
                        self.terminal_cost, self.inequality, self.equality, self.final,
                        self.inequality_weight, self.equality_weight, self.final_weight,
-                       params, self.dynamics_jacobian)
+                       params, self.dynamics_jacobian, self.running_cost_gradient,
+                       self.inequality_jacobian, self.equality_jacobian)
 
     def __repr__(self):
         return (f"Problem(n_x={self.n_x}, n_u={self.n_u}, tf={self.tf}, n_g={self.n_g}, "

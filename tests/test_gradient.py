@@ -1,13 +1,63 @@
-"""The exact BPTT gradient (Sec. III): adjoint vs finite differences, vs the paper's recursion."""
+"""The exact BPTT gradient (Sec. III): adjoint vs finite differences, vs the paper's recursion,
+and the exact cost row of the basic Jacobians (eq. (36)) from derivative callables."""
 import numpy as np
 import pytest
+from numba import njit
 
 import bptt
+import conftest
 from conftest import (NL_X0, _penalised_running, fd_gradient, make_lq, make_nonlinear, max_rel,
                       nl_dynamics, nl_jacobian, nl_jacobian_time_frozen, penalised_terminal,
                       test_control)
 
 N_GRAD = 40
+
+
+# ---------------------------------------------------------------- derivatives of the running cost
+@njit(cache=True)
+def nl_running_gradient(x, u, t, p):
+    """[dF0/dx, dF0/du] of conftest.nl_running, derived by hand."""
+    d = np.empty(5)
+    d[0] = 2.0 * x[0] + 0.05 * x[2] * u[1]
+    d[1] = x[1]
+    d[2] = 0.2 * np.cos(t) + 0.05 * x[0] * u[1]
+    d[3] = 0.2 * u[0]
+    d[4] = 0.2 * u[1] + 0.05 * x[0] * x[2]
+    return d
+
+
+@njit(cache=True)
+def nl_inequality_jacobian(x, u, t, p):
+    """[dg/dx, dg/du] of conftest.nl_inequality."""
+    J = np.zeros((2, 5))
+    J[0, 0] = 1.0
+    J[1, 3] = 1.0
+    return J
+
+
+@njit(cache=True)
+def nl_equality_jacobian(x, u, t, p):
+    """[dh/dx, dh/du] of conftest.nl_equality."""
+    J = np.zeros((1, 5))
+    J[0, 0] = x[1]
+    J[0, 1] = x[0]
+    J[0, 4] = -0.1
+    return J
+
+
+@njit(cache=True)
+def nl_running_gradient_wrong(x, u, t, p):
+    """A deliberately wrong gradient (u-part dropped): the kernels must use the callable."""
+    d = nl_running_gradient(x, u, t, p)
+    d[3] = 0.0
+    d[4] = 0.0
+    return d
+
+
+#: every derivative callable of the nonlinear problem
+NL_DERIVATIVES = dict(dynamics_jacobian=nl_jacobian, running_cost_gradient=nl_running_gradient,
+                      inequality_jacobian=nl_inequality_jacobian,
+                      equality_jacobian=nl_equality_jacobian)
 
 
 def _u_lq(N, seed=5):
@@ -186,3 +236,101 @@ def test_basic_jacobians_match_fd_of_user_functions(nonlinear, jacobian, tol):
             ref[:, j] = (aug(zp) - aug(zm)) / 2e-6
         np.testing.assert_allclose(X[i, :, :3], ref[:, :3], rtol=tol, atol=tol * 10)
         np.testing.assert_allclose(U[i], ref[:, 3:], rtol=tol, atol=tol * 10)
+
+
+# ---------------------------------------------------------------- exact cost row, eq. (36)
+def _central(fn, z, h=1e-6):
+    """Central differences of fn(z) (scalar or vector), columns = entries of z."""
+    cols = []
+    for j in range(z.size):
+        zp, zm = z.copy(), z.copy()
+        zp[j] += h
+        zm[j] -= h
+        cols.append((np.asarray(fn(zp)) - np.asarray(fn(zm))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def test_derivative_callables_match_central_differences():
+    r = np.random.default_rng(21)
+    p = make_nonlinear().params
+    for _ in range(5):
+        x, u, t = r.standard_normal(3), r.standard_normal(2), float(r.random())
+        z = np.concatenate([x, u])
+        for fn, dfn in ((conftest.nl_running, nl_running_gradient),
+                        (conftest.nl_inequality, nl_inequality_jacobian),
+                        (conftest.nl_equality, nl_equality_jacobian)):
+            ref = _central(lambda w: fn.py_func(w[:3], w[3:], t, p), z)
+            np.testing.assert_allclose(dfn.py_func(x, u, t, p), ref, rtol=1e-7, atol=1e-8)
+
+
+@pytest.mark.parametrize("drop", [(), ("running_cost_gradient",), ("inequality_jacobian",),
+                                  ("equality_jacobian",),
+                                  ("running_cost_gradient", "equality_jacobian")])
+def test_exact_cost_row_matches_central_differences(drop):
+    """The cost row of [X U] from the derivative callables (pieces without one by central
+    differences) against central differences of the penalised F of eq. (8), at points
+    where inequalities are active and inactive."""
+    kw = {k: v for k, v in NL_DERIVATIVES.items() if k not in drop}
+    pr = make_nonlinear(**kw)
+    d = bptt.discretize(pr, 12, jacobian="analytic")
+    u = test_control(12, seed=31)
+    X, U = d.jacobians(u)
+    xs = d.simulate(u)
+    active = 0
+    for i in range(12):
+        t = d.t[i]
+        z = np.concatenate([xs[i], u[i]])
+        ref = _central(lambda w: _penalised_running(pr, w[:3], w[3:], t), z)
+        row = np.concatenate([X[i, 3, :3], U[i, 3]])
+        np.testing.assert_allclose(row, ref, rtol=1e-7, atol=1e-7)
+        active += np.sum(conftest.nl_inequality.py_func(xs[i], u[i], t, pr.params) >= 0)
+    assert 0 < active < 24        # both sides of the H+ switch of eq. (10) were checked
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_adjoint_with_exact_cost_row_matches_fd(k):
+    """Every derivative given: the gradient against FD of the cost and the central mode;
+    the teaching recursion sees the same Jacobians (bitwise columns)."""
+    d = bptt.discretize(make_nonlinear(**NL_DERIVATIVES), N_GRAD, order=k, jacobian="analytic")
+    u = test_control(N_GRAD, seed=500 + k)
+    G = d.gradient(u)
+    assert max_rel(G, fd_gradient(d.cost, u)) <= 1e-6
+    central = bptt.discretize(make_nonlinear(), N_GRAD, order=k, jacobian="central")
+    assert max_rel(G, central.gradient(u)) <= 1e-7
+    assert max_rel(d.gradient(u, method="paper"), G) <= 1e-10
+    # the callable is what is used: a wrong one gives a wrong gradient
+    bad = bptt.discretize(make_nonlinear(**dict(NL_DERIVATIVES,
+                                                running_cost_gradient=nl_running_gradient_wrong)),
+                          N_GRAD, order=k, jacobian="analytic")
+    assert max_rel(bad.gradient(u), G) > 1e-3
+
+
+def test_derivative_callables_unused_by_finite_differences():
+    """With jacobian="forward"/"central" the derivative callables change nothing (bitwise)."""
+    u = test_control(N_GRAD, seed=41)
+    for jac in ("forward", "central"):
+        plain = bptt.discretize(make_nonlinear(), N_GRAD, order=3, jacobian=jac)
+        given = bptt.discretize(make_nonlinear(**NL_DERIVATIVES), N_GRAD, order=3, jacobian=jac)
+        np.testing.assert_array_equal(given.gradient(u), plain.gradient(u))
+
+
+@pytest.mark.parametrize("name, base", [("running_cost_gradient", "running_cost"),
+                                        ("inequality_jacobian", "inequality"),
+                                        ("equality_jacobian", "equality")])
+def test_derivative_without_its_function_rejected(name, base):
+    with pytest.raises(ValueError, match=rf"^{name} is given but {base} is not"):
+        make_nonlinear(**{name: NL_DERIVATIVES[name], base: None})
+
+
+@pytest.mark.parametrize("name, bad, exc, msg", [
+    ("running_cost_gradient", nl_jacobian, TypeError,
+     r"^running_cost_gradient must be a numba function dF0\(x, u, t, p\) -> float64\[::1\]"),
+    ("inequality_jacobian", nl_equality_jacobian, ValueError,
+     r"^inequality_jacobian must return shape \(2, 5\)"),
+    ("equality_jacobian", nl_inequality_jacobian, ValueError,
+     r"^equality_jacobian must return shape \(1, 5\)"),
+])
+def test_derivative_callable_checked_when_built(name, bad, exc, msg):
+    with pytest.raises(exc, match=msg):
+        make_nonlinear(**{name: bad})
+

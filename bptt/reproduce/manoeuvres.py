@@ -25,7 +25,10 @@ from ..vehicle import IPHI, IX, IY, ground_velocity10, jac10, params_end, rhs10
 __all__ = ["DoubleLaneChange", "reference_Y", "tracking_cost", "roll_cost",
            "control_bounds", "corridor_and_bounds", "exit_conditions", "vehicle_problem",
            "manoeuvre_block", "lateral_velocity", "BLOCK", "IS", "driver_rhs", "driver_jac",
-           "driver_tracking_cost", "driver_roll_cost", "steer_signals"]
+           "driver_tracking_cost", "driver_roll_cost", "steer_signals",
+           "tracking_cost_gradient", "roll_cost_gradient", "driver_tracking_cost_gradient",
+           "driver_roll_cost_gradient", "control_bounds_jacobian",
+           "corridor_and_bounds_jacobian"]
 
 #: index of the driver's steering state s (appended after the car's 18 states)
 IS = vehicle.layout.N_STATES
@@ -304,6 +307,95 @@ def steer_signals(x, u):
     return np.ascontiguousarray(x[:, :IS]), uc
 
 
+# -- exact derivatives of the costs and constraints above, for jacobian="analytic" (the
+#    cost row of eq. (36)); each is checked against central differences in
+#    tests/test_parallel.py
+@njit(cache=True)
+def _effort_gradient_into(d, nx, u, p, o):
+    d[nx] = 2.0 * p[o + M_RU0] * u[0]
+    d[nx + 1] = 2.0 * p[o + M_RU1] * u[1]
+
+
+@njit(cache=True)
+def tracking_cost_gradient(x, u, t, p):
+    """``[dF0/dx, dF0/du]`` of :func:`tracking_cost`."""
+    o = params_end(p)
+    n = int(p[o + M_NREF])
+    dt = p[o + M_DTREF]
+    d = np.zeros(x.size + 2)
+    d[IX] = 2.0 * p[o + M_KX] * (x[IX] - _interp(p, o + M_REF, n, dt, t))
+    d[IY] = 2.0 * p[o + M_KY] * (x[IY] - _interp(p, o + M_REF + n, n, dt, t))
+    _effort_gradient_into(d, x.size, u, p, o)
+    return d
+
+
+@njit(cache=True)
+def roll_cost_gradient(x, u, t, p):
+    """``[dF0/dx, dF0/du]`` of :func:`roll_cost`."""
+    o = params_end(p)
+    d = np.zeros(x.size + 2)
+    d[IPHI] = 2.0 * p[o + M_KPHI] * x[IPHI]
+    _effort_gradient_into(d, x.size, u, p, o)
+    return d
+
+
+@njit(cache=True)
+def _add_rate_gradient(d, x, u, p, o):
+    # d/du[0] and d/ds of R_rate ((u[0] - s) / T_steer)^2
+    T = p[o + M_TSTEER]
+    c = 2.0 * p[o + M_RRATE] * (u[0] - x[IS]) / (T * T)
+    d[x.size] += c
+    d[IS] -= c
+    return d
+
+
+@njit(cache=True)
+def driver_tracking_cost_gradient(x, u, t, p):
+    """``[dF0/dx, dF0/du]`` of :func:`driver_tracking_cost`."""
+    return _add_rate_gradient(tracking_cost_gradient(x, u, t, p), x, u, p, params_end(p))
+
+
+@njit(cache=True)
+def driver_roll_cost_gradient(x, u, t, p):
+    """``[dF0/dx, dF0/du]`` of :func:`driver_roll_cost`."""
+    return _add_rate_gradient(roll_cost_gradient(x, u, t, p), x, u, p, params_end(p))
+
+
+@njit(cache=True)
+def _bounds_jacobian_into(J, j, nx):
+    J[j, nx] = 1.0
+    J[j + 1, nx] = -1.0
+    J[j + 2, nx + 1] = 1.0
+    J[j + 3, nx + 1] = -1.0
+
+
+@njit(cache=True)
+def control_bounds_jacobian(x, u, t, p):
+    """``[dg/dx, dg/du]`` of :func:`control_bounds`."""
+    J = np.zeros((4, x.size + 2))
+    _bounds_jacobian_into(J, 0, x.size)
+    return J
+
+
+@njit(cache=True)
+def corridor_and_bounds_jacobian(x, u, t, p):
+    """``[dg/dx, dg/du]`` of :func:`corridor_and_bounds`."""
+    o = params_end(p)
+    J = np.zeros((6, x.size + 2))
+    X0, sigma, eps = p[o + M_X0], p[o + M_SIGMA], p[o + M_EPS]
+    z = abs((x[IX] - X0) / sigma)
+    dyr = 0.0
+    if z > 0.0:     # d/dX of Y_max exp(-z^eps), z = |X - X0| / sigma
+        dyr = (-_reference_Y(x[IX], p, o) * eps * z ** (eps - 1.0) * np.sign(x[IX] - X0)
+               / sigma)
+    J[0, IX] = -dyr
+    J[0, IY] = 1.0
+    J[1, IX] = dyr
+    J[1, IY] = -1.0
+    _bounds_jacobian_into(J, 2, x.size)
+    return J
+
+
 def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: DoubleLaneChange,
                     task: str = "tracking", t_ref=None, X_ref=None, Y_ref=None,
                     exit: bool = True) -> Problem:
@@ -337,10 +429,15 @@ def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: Dou
         return Problem(dynamics, x0, tf, 2,
                        running_cost=driver_tracking_cost if lag else tracking_cost,
                        inequality=control_bounds, inequality_weight=manoeuvre.bound_weight,
-                       params=p, dynamics_jacobian=jac)
+                       params=p, dynamics_jacobian=jac,
+                       running_cost_gradient=(driver_tracking_cost_gradient if lag
+                                              else tracking_cost_gradient),
+                       inequality_jacobian=control_bounds_jacobian)
     w = np.array([manoeuvre.corridor_weight] * 2 + [manoeuvre.bound_weight] * 4)
     return Problem(dynamics, x0, tf, 2, running_cost=driver_roll_cost if lag else roll_cost,
                    inequality=corridor_and_bounds, inequality_weight=w,
                    final=exit_conditions if exit else None,
                    final_weight=manoeuvre.exit_weight if exit else 0.0, params=p,
-                   dynamics_jacobian=jac)
+                   dynamics_jacobian=jac,
+                   running_cost_gradient=driver_roll_cost_gradient if lag else roll_cost_gradient,
+                   inequality_jacobian=corridor_and_bounds_jacobian)
