@@ -3,11 +3,10 @@
 Same conventions as :mod:`bptt._kernels`: explicit signatures in which the
 user's callables are numba first-class function types, so everything is
 compiled once and loaded from numba's disk cache afterwards. The basic
-Jacobians ``X(i), U(i)`` of eq. (36) come from ``_kernels.point_jacobian``,
-bitwise the columns the adjoint sweep uses. It is passed in as a function
-value too (type ``POINT_JACOBIAN_FN``), not called by name: numba's disk
-cache does not notice edits of functions in other files that a cached kernel
-calls by name, and would keep running the old code.
+Jacobians come in as the augmented arrays of
+:meth:`Discretization.jacobians`, eq. (36): ``XJ`` (N, n+1, n+1) and ``UJ``
+(N, n+1, m), rows ``[phi; F]``; row ``n`` is the cost state's (the gradient of
+the penalised running cost ``F``), column ``n`` of ``XJ`` is zero.
 
 Derivative variables are ``z = [x; u]`` (``nv = n + m`` entries). Second
 derivatives of scalar functions are forward second differences with steps
@@ -18,20 +17,14 @@ point) stays the adjoint's.
 """
 
 import numpy as np
-from numba import njit, types
+from numba import njit
 
-from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC,
-                          VECTOR_FN, float64, int64)
+from ._signatures import FINAL_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC, VECTOR_FN, float64, int64
 
 _EPS = np.finfo(np.float64).eps
 _H_JAC = np.sqrt(_EPS)          # first differences (penalty Jacobians)
 _H_HESS = _EPS ** 0.25          # second differences
 _T3 = float64[:, :, ::1]
-_FNS = (VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN, TERMINAL_FN, FINAL_FN)  # phi F0 g h Phi0 b
-#: type of ``_kernels.point_jacobian``
-POINT_JACOBIAN_FN = types.FunctionType(int64(
-    VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN, JACOBIAN_FN, VEC, VEC, VEC, int64, VEC, VEC,
-    float64, VEC, float64, MAT, MAT, MAT, MAT))
 
 
 @njit
@@ -186,20 +179,17 @@ def _stencil_arrays(nv):
             np.empty(S))
 
 
-@njit(int64(POINT_JACOBIAN_FN, *_FNS, JACOBIAN_FN, VEC, VEC, VEC, int64, int64, float64, MAT,
-            MAT, MAT, VEC, _T3, _T3, MAT, MAT, _T3, MAT, _T3), cache=True)
-def linearize(point_jacobian, phi, F0, g, h, Phi0, b, jac_fn, wg, wh, p, mode, has_F0, tau, Xs,
-              U, Fs, Fc, JX, JU, CX, CU, HZ, G0, GZ):
-    """Basic Jacobians and stage-cost Hessians along a trajectory (``k = 1``).
+@njit(int64(SCALAR_FN, VECTOR_FN, VECTOR_FN, VEC, VEC, VEC, int64, float64, MAT, MAT, _T3, _T3,
+            _T3, MAT, _T3), cache=True)
+def stage_hessians(F0, g, h, wg, wh, p, has_F0, tau, Xs, U, XJ, UJ, HZ, G0, GZ):
+    """Hessians ``HZ[i]`` (nv x nv) of the stage costs ``tau F`` along a trajectory (``k = 1``).
 
-    For every step ``i``: ``JX[i], JU[i]`` (dynamics rows of ``X(i), U(i)``,
-    eq. (36)), ``CX[i], CU[i]`` (their cost-state row: the gradient of the
-    penalised ``F`` of eq. (8)) and ``HZ[i]`` (nv x nv), the Hessian of the
-    stage cost ``tau F`` with the penalties by their Gauss–Newton terms,
-    ``tau (F0_zz + 2 K_h h_z^T h_z + 2 K_g g_z^T g_z [g >= 0])``. The
-    inequalities and their Jacobians go to ``G0[i]`` (n_g) and ``GZ[i]``
-    (n_g x nv) for the active-set prediction of :func:`riccati`.
-    Returns -1, or the first step with a non-finite entry.
+    ``tau (F0_zz + 2 K_h h_z^T h_z + 2 K_g g_z^T g_z [g >= 0])``: the plain
+    running cost by differences, the penalties of eq. (8) by their
+    Gauss–Newton terms. The inequalities and their Jacobians go to ``G0[i]``
+    (n_g) and ``GZ[i]`` (n_g x nv) for the active-set prediction of
+    :func:`riccati`. Returns -1, or the first step at which these or the basic
+    Jacobians ``XJ[i], UJ[i]`` are not finite.
     """
     N, m = U.shape
     n = Xs.shape[1]
@@ -207,18 +197,12 @@ def linearize(point_jacobian, phi, F0, g, h, Phi0, b, jac_fn, wg, wh, p, mode, h
     p = p.copy()                 # the callables get a private copy, as in _kernels
     z = np.empty(nv)
     xw, uw = z[:n], z[n:]
-    JcX = np.empty((1, n))
-    JcU = np.empty((1, m))
     ia, ib, ha, hb, vals = _stencil_arrays(nv)
     Jh = np.empty((wh.size, nv))
     for i in range(N):
         t = i * tau
         xw[:] = Xs[i]
         uw[:] = U[i]
-        point_jacobian(phi, F0, g, h, jac_fn, wg, wh, p, mode, xw, uw, t, Fs[i], Fc[i],
-                       JX[i], JU[i], JcX, JcU)
-        CX[i] = JcX[0]
-        CU[i] = JcU[0]
         Hi = HZ[i]
         Hi[:, :] = 0.0
         if has_F0:
@@ -234,8 +218,7 @@ def linearize(point_jacobian, phi, F0, g, h, Phi0, b, jac_fn, wg, wh, p, mode, h
             _jacobian_vec(g, z, n, t, p, c0, GZ[i])
             _add_gauss_newton(c0, GZ[i], wg, True, tau, Hi)
             G0[i] = c0
-        if not (_finite(JX[i]) and _finite(JU[i]) and _finite(CX[i]) and _finite(CU[i])
-                and _finite(Hi)):
+        if not (_finite(XJ[i]) and _finite(UJ[i]) and _finite(Hi)):
             return i
     return -1
 
@@ -261,12 +244,14 @@ def terminal_hessian(Phi0, b, wb, p, has_Phi0, x, H):
     return -1 if _finite(H) else 0
 
 
-@njit(int64(VEC, float64, _T3, _T3, MAT, MAT, MAT), cache=True)
-def adjoint_gradient(lamN, tau, JX, JU, CX, CU, G):
+@njit(int64(VEC, float64, _T3, _T3, MAT), cache=True)
+def adjoint_gradient(lamN, tau, XJ, UJ, G):
     """``G = dJ/du`` (N x m) from the stored Jacobians: the adjoint recursion of
-    ``_kernels.adjoint`` for ``k = 1``, with its order of operations, so the
-    result is bitwise that of :meth:`Discretization.value_and_gradient`."""
-    N, n, m = JU.shape
+    ``_kernels.adjoint`` for ``k = 1`` with its order of operations, so the
+    result is bitwise that of :meth:`Discretization.value_and_gradient`
+    (checked in tests/test_ilqr.py)."""
+    N, n1, m = UJ.shape
+    n = n1 - 1
     lam = lamN.copy()
     mu = np.empty(n)
     gx = np.empty(n)
@@ -274,14 +259,14 @@ def adjoint_gradient(lamN, tau, JX, JU, CX, CU, G):
         for r in range(n):
             mu[r] = tau * lam[r]
         for j in range(n):
-            acc = CX[l, j] * tau
+            acc = XJ[l, n, j] * tau
             for r in range(n):
-                acc += JX[l, r, j] * mu[r]
+                acc += XJ[l, r, j] * mu[r]
             gx[j] = acc
         for j in range(m):
-            acc = CU[l, j] * tau
+            acc = UJ[l, n, j] * tau
             for r in range(n):
-                acc += JU[l, r, j] * mu[r]
+                acc += UJ[l, r, j] * mu[r]
             G[l, j] = acc
         for r in range(n):
             lam[r] = lam[r] + gx[r]
@@ -384,10 +369,10 @@ def _predicted_active(g0, gz, wg, tau, k, unbounded, n, Qx, Qu, Qxx, Qux, Quu):
     return added
 
 
-@njit(int64(VECTOR_FN, int64, VEC, float64, float64, MAT, MAT, _T3, _T3, MAT, MAT, _T3, VEC,
-            MAT, _T3, VEC, MAT, MAT, _T3, VEC), cache=True)
-def riccati(phi, second_order, p, tau, mu, Xs, U, JX, JU, CX, CU, HZ, wg, G0, GZ, VxN, VxxN,
-            KFF, KFB, dV):
+@njit(int64(VECTOR_FN, int64, VEC, float64, float64, MAT, MAT, _T3, _T3, _T3, VEC, MAT, _T3,
+            VEC, MAT, MAT, _T3, VEC), cache=True)
+def riccati(phi, second_order, p, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, VxxN, KFF, KFB,
+            dV):
     """Backward Riccati sweep of iLQR / DDP for the Euler map ``x+ = x + tau phi``.
 
     With ``A = I + tau X(i)``, ``B = tau U(i)`` (eq. (36)) and the stage cost
@@ -447,17 +432,17 @@ def riccati(phi, second_order, p, tau, mu, Xs, U, JX, JU, CX, CU, HZ, wg, G0, GZ
             _add_hessian(vals, ha, nv, tau, H)
         for r in range(n):
             for c in range(n):
-                A[r, c] = tau * JX[i, r, c]
+                A[r, c] = tau * XJ[i, r, c]
             A[r, r] += 1.0
             for c in range(m):
-                B[r, c] = tau * JU[i, r, c]
+                B[r, c] = tau * UJ[i, r, c]
         for c in range(n):
-            acc = tau * CX[i, c]
+            acc = tau * XJ[i, n, c]
             for r in range(n):
                 acc += A[r, c] * Vx[r]
             Qx[c] = acc
         for c in range(m):
-            acc = tau * CU[i, c]
+            acc = tau * UJ[i, n, c]
             for r in range(n):
                 acc += B[r, c] * Vx[r]
             Qu[c] = acc
@@ -552,11 +537,12 @@ def rollout(phi, p, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw):
 
 
 @njit(float64(float64, _T3, _T3, MAT, _T3, MAT), cache=True)
-def slope(tau, JX, JU, KFF, KFB, G):
+def slope(tau, XJ, UJ, KFF, KFB, G):
     """``dJ/dalpha`` at ``alpha = 0`` of the closed-loop rollout: ``sum_i G(i) . du(i)``
     with ``du(i) = k(i) + K(i) dx(i)``, ``dx(i+1) = dx(i) + tau (X(i) dx(i) + U(i) du(i))``
     (the linearised map of eq. (36)), ``G`` the adjoint gradient."""
-    N, n, m = JU.shape
+    N, n1, m = UJ.shape
+    n = n1 - 1
     dx = np.zeros(n)
     dxn = np.empty(n)
     du = np.empty(m)
@@ -571,9 +557,9 @@ def slope(tau, JX, JU, KFF, KFB, G):
         for r in range(n):
             acc = 0.0
             for c in range(n):
-                acc += JX[i, r, c] * dx[c]
+                acc += XJ[i, r, c] * dx[c]
             for c in range(m):
-                acc += JU[i, r, c] * du[c]
+                acc += UJ[i, r, c] * du[c]
             dxn[r] = dx[r] + tau * acc
         dx[:] = dxn
     return D

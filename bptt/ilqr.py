@@ -17,10 +17,11 @@ For ``k > 1`` the Riccati sweep would run over the extended state of eq. (17)
 One iteration
 -------------
 1. Linearise along the current trajectory: ``A(i) = I + tau X(i)``,
-   ``B(i) = tau U(i)`` (eq. (36), the adjoint's own finite-difference or
-   analytic columns), the gradient of ``tau F``, and a quadratic model of the
-   stage cost: the Hessian of the plain running cost ``F0`` by finite
-   differences, the penalties of eq. (8) by their Gauss–Newton terms
+   ``B(i) = tau U(i)`` (eq. (36), from :meth:`Discretization.jacobians`:
+   bitwise the adjoint's columns, computed in parallel as there), the
+   gradient of ``tau F``, and a quadratic model of the stage cost: the
+   Hessian of the plain running cost ``F0`` by finite differences, the
+   penalties of eq. (8) by their Gauss–Newton terms
    ``K_h h^2 -> 2 K_h h_z h_z^T`` and ``K_g g^2 H+(g) -> 2 K_g g_z g_z^T`` on the
    active ``g >= 0``; the terminal cost ``Phi0`` by differences and
    ``K_b b^2 -> 2 K_b b_x b_x^T``. The same Jacobians give the adjoint
@@ -67,14 +68,11 @@ import time
 import numpy as np
 
 from . import _ilqr_kernels as IK
-from . import _kernels
 from .discrete import Discretization, NonFiniteError
 from .result import OptimizeResult, progress_bar
 
 __all__ = ["ilqr", "ddp"]
 
-_MODES = {"forward": _kernels.FORWARD, "central": _kernels.CENTRAL,
-          "analytic": _kernels.ANALYTIC}
 _HIST = ("cost", "grad_norm", "eta", "beta", "time", "accepted", "reg")
 
 
@@ -180,11 +178,8 @@ class _Model:
         self.fns = pr.functions()            # phi, F0, g, h, Phi0, b, jac
         self.w = (pr.inequality_weight, pr.equality_weight, pr.final_weight)
         self.p, self.tau = pr.params, disc.tau
-        self.mode = _MODES[disc.jacobian]
         self.has_F0 = int(pr.running_cost is not None)
         self.has_Phi0 = int(pr.terminal_cost is not None)
-        self.JX, self.JU = np.empty((N, n, n)), np.empty((N, n, m))
-        self.CX, self.CU = np.empty((N, n)), np.empty((N, m))
         self.HZ = np.empty((N, n + m, n + m))
         self.G0, self.GZ = np.zeros((N, pr.n_g)), np.zeros((N, pr.n_g, n + m))
         self.Vxx = np.empty((n, n))
@@ -194,34 +189,35 @@ class _Model:
 
     def linearize(self, tr):
         """Jacobians, Hessians and the adjoint gradient at ``tr``; False if non-finite."""
-        phi, F0, g, h, Phi0, b, jac = self.fns
+        phi, F0, g, h, Phi0, b, _ = self.fns
         wg, wh, wb = self.w
-        st = IK.linearize(_kernels.point_jacobian, phi, F0, g, h, Phi0, b, jac, wg, wh, self.p,
-                          self.mode, self.has_F0, self.tau, tr.x, tr.u, tr.f, tr.fc, self.JX,
-                          self.JU, self.CX, self.CU, self.HZ, self.G0, self.GZ)
-        if st >= 0:
+        try:
+            XJ, UJ = self.disc.jacobians(tr.u)       # eq. (36), bitwise the adjoint's
+        except NonFiniteError:
+            return False
+        if IK.stage_hessians(F0, g, h, wg, wh, self.p, self.has_F0, self.tau, tr.x, tr.u, XJ,
+                             UJ, self.HZ, self.G0, self.GZ) >= 0:
             return False
         xN = tr.x[-1].copy()
-        self.Vx = self.disc.terminal_gradient(xN)
+        Vx = self.disc.terminal_gradient(xN)
         if IK.terminal_hessian(Phi0, b, wb, self.p, self.has_Phi0, xN, self.Vxx) >= 0:
             return False
-        if IK.adjoint_gradient(self.Vx, self.tau, self.JX, self.JU, self.CX, self.CU,
-                               self.G) >= 0:
+        if IK.adjoint_gradient(Vx, self.tau, XJ, UJ, self.G) >= 0:
             return False
-        self.tr = tr
+        self.tr, self.XJ, self.UJ, self.Vx = tr, XJ, UJ, Vx
         return True
 
     def sweep(self, mu):
         """Riccati sweep with regularisation ``mu``; True if every ``Q~_uu`` was pos. definite."""
         tr = self.tr
         st = IK.riccati(self.fns[0], self.second_order, self.p, self.tau, float(mu), tr.x,
-                        tr.u, self.JX, self.JU, self.CX, self.CU, self.HZ, self.w[0], self.G0,
-                        self.GZ, self.Vx, self.Vxx, self.KFF, self.KFB, self.dV)
+                        tr.u, self.XJ, self.UJ, self.HZ, self.w[0], self.G0, self.GZ, self.Vx,
+                        self.Vxx, self.KFF, self.KFB, self.dV)
         return st < 0
 
     def slope(self):
         """dJ/dalpha of the closed-loop step at alpha = 0 (Armijo's reference)."""
-        return IK.slope(self.tau, self.JX, self.JU, self.KFF, self.KFB, self.G)
+        return IK.slope(self.tau, self.XJ, self.UJ, self.KFF, self.KFB, self.G)
 
     def rollout(self, alpha, U, X):
         tr = self.tr

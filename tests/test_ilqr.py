@@ -83,12 +83,18 @@ def test_lq_gradient_at_the_optimum_is_tiny():
 
 
 # ---------------------------------------------------------------- the adjoint's gradient
-@pytest.mark.parametrize("solver", [ilqr, ddp])
-def test_grad_norm_is_the_adjoints(solver):
+@pytest.mark.parametrize("solver, jacobian", [(ilqr, "forward"), (ddp, "forward"),
+                                              (ilqr, "central"), (ilqr, "exact")])
+def test_grad_norm_is_the_adjoints(solver, jacobian):
     """Every history entry's |g| is the adjoint gradient of Sec. III at that iterate
-    (bitwise: the same Jacobian columns, the same order of operations)."""
+    (bitwise: the same Jacobian columns, the same order of operations), also with the
+    exact cost row from derivative callables."""
     N = 40
-    d = bptt.discretize(make_nonlinear(), N, order=1)
+    if jacobian == "exact":
+        from test_gradient import NL_DERIVATIVES
+        d = bptt.discretize(make_nonlinear(**NL_DERIVATIVES), N, order=1, jacobian="analytic")
+    else:
+        d = bptt.discretize(make_nonlinear(), N, order=1, jacobian=jacobian)
     seen = []
 
     def cb(it, u, J, gn):
