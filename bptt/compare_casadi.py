@@ -30,8 +30,10 @@ not feasible until the end) the controls are simulated afterwards, outside the
 timing. bptt's numba kernels are warm (one untimed run first); CasADi's set-up
 (building the expressions and IPOPT's derivative functions) is timed
 separately and not included. Runs are interleaved over the methods; the
-median and the best of the repeats are reported (the ratio uses medians). One thread: run with
-``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1`` (set here if unset).
+median and the best of the repeats are reported (the ratio uses medians).
+One thread: bptt's Jacobians run with ``threads=1``; for BLAS and MUMPS set
+``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1`` in the shell (they are read when
+the libraries load, before this module runs).
 
 CasADi is an optional dependency of this script only (``pip install casadi``);
 it is imported when needed.
@@ -42,9 +44,6 @@ from __future__ import annotations
 import argparse
 import os
 import time
-
-for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-    os.environ.setdefault(_v, "1")
 
 import numpy as np
 
@@ -338,7 +337,7 @@ def compare(name, N=None, repeats=3, rtol=1e-6, ipopt=("multiple:exact",),
     from .ilqr import ddp, ilqr
     pr, uc = _bptt_problem(name)
     N = N or PROBLEMS[name][1]
-    d = discretize(pr, N, order=1)
+    d = discretize(pr, N, order=1, threads=1)
     u0 = np.full((N, pr.n_u), uc)
     bptt_methods = bptt_methods or (PROBLEMS[name][2], "dai-yuan", "l-bfgs-b")
 
@@ -426,8 +425,9 @@ def main(argv=None):
         import casadi
     except ImportError:
         raise SystemExit("this comparison needs CasADi: pip install casadi") from None
-    print(f"CasADi {casadi.__version__}; one thread; median of {a.repeats} interleaved repeats; "
-          f"time to {a.rtol:g} of the best cost")
+    env = {v: os.environ.get(v, "unset") for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    print(f"CasADi {casadi.__version__}; bptt threads=1, {env}; median of {a.repeats} "
+          f"interleaved repeats; time to {a.rtol:g} of the best cost")
     names = {"all": sorted(PROBLEMS), "default": DEFAULT}.get(a.problem, [a.problem])
     for name in names:
         compare(name, a.N, a.repeats, a.rtol, tuple(a.ipopt), a.methods, a.max_iter)
