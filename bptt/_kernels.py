@@ -45,6 +45,8 @@ from numba import njit, prange
 # layer; read when the layer starts, so set before any parallel kernel runs).
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+from numba import types
+
 from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC,
                           VECTOR_FN, float64, int64)
 
@@ -338,7 +340,10 @@ def _penalty_row(c, dc, w, one_sided, x, u, t, p, B, n):
             B[j, n] += ck * J[k, j]
 
 
-@njit
+# explicit signatures on the shared pieces below: one compilation each (callers passing
+# integer constants would otherwise get their own literal-typed copies)
+@njit(types.void(*_FNS, *_DERIVS, VEC, VEC, int64, int64, int64, VEC, VEC, float64, VEC, VEC,
+                 float64, MAT, VEC, VEC), cache=True)
 def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x, u, t, p,
                    fb, fcb, B, col, tmp):
     """The augmented basic Jacobian ``[X U]`` of eq. (36) at one point, by columns into ``B``.
@@ -365,10 +370,6 @@ def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x,
     for j in range(nv):
         for r in range(n):
             B[j, r] = jac[r, j]
-    if exact == 0:          # the cost row by central differences alone
-        for j in range(nv):
-            B[j, n] = _fd_cost_entry(F0, g, h, wg, wh, fd, x, u, t, p, j)
-        return
     if exact & PART_F0:
         d = dF0(x, u, t, p)
         if d.size != nv:
@@ -385,7 +386,9 @@ def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x,
         _penalty_row(g, dg, wg, True, x, u, t, p, B, n)
     if fd:
         for j in range(nv):
-            B[j, n] += _fd_cost_entry(F0, g, h, wg, wh, fd, x, u, t, p, j)
+            e = _fd_cost_entry(F0, g, h, wg, wh, fd, x, u, t, p, j)
+            # nothing exact: the difference itself (bitwise, not 0.0 + e)
+            B[j, n] = e if exact == 0 else B[j, n] + e
 
 
 @njit(inline="always")
@@ -428,7 +431,8 @@ def _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p,
             status[l - l0] = 1
 
 
-@njit(parallel=True)
+@njit(types.void(*_FNS, *_DERIVS, VEC, VEC, int64, int64, int64, VEC, MAT, float64, MAT, MAT,
+                 VEC, int64, int64, _T3, _I64V, int64), parallel=True, cache=True)
 def _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U, tau,
                       Xs, Fs, Fc, l0, l1, B, status, workers):
     """The columns at steps ``l0..l1-1`` on ``workers`` contiguous blocks, in parallel."""

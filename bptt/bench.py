@@ -8,7 +8,9 @@
 
 Times are medians over interleaved repeats (cost, gradient, cost, ...), so a
 slow spell of the machine hits both; the ratio gradient / cost is the stable
-figure.
+figure. Gradients are timed on 1 thread and on numba's thread count (the
+basic Jacobians run in parallel, the forward pass and the sweep serially), so
+the ratio on many threads is the wall-time figure.
 """
 
 from __future__ import annotations
@@ -32,40 +34,63 @@ def _interleaved(fns, repeats):
     return [np.array(t) for t in times]
 
 
-def core(N: int = 2000, repeats: int = 15, problem=None, label="oscillator chain"):
-    """Time one ``cost`` and one ``gradient`` at orders 1 and 3 with forward differences."""
+def thread_counts():
+    """1 and numba's thread count (the default of ``discretize(threads=None)``)."""
+    import numba
+    return sorted({1, numba.get_num_threads()})
+
+
+#: the figures before the Jacobians ran in parallel (serial sweep, one core, quiet
+#: machine; issue 10): value-and-gradient / cost
+BEFORE = {"oscillator chain": "forward differences about 15",
+          "vehicle (Fig. 2 problem)": "forward differences 16 (46.7 ms / 2.9 ms), "
+                                      "exact dynamics rows + central-difference cost row 8.5"}
+
+
+def core(N: int = 2000, repeats: int = 15, problem=None, label="oscillator chain",
+         jacobians=("forward",)):
+    """Time one ``cost`` and one ``value_and_gradient`` at orders 1 and 3, for each
+    Jacobian mode in ``jacobians`` on 1 thread and on numba's thread count."""
     import bptt
     from bptt import examples
 
     problem = problem or examples.oscillator_chain()
     n, m = problem.n_x, problem.n_u
+    threads = thread_counts()
     print(f"core benchmark: {label}, {n} states, {m} controls, N = {N}, "
-          f"forward-difference Jacobians, {repeats} interleaved repeats")
-    print(f"{'order':>5} {'cost min':>10} {'cost med':>10} {'grad min':>10} {'grad med':>10} "
-          f"{'ratio':>7} {'paper':>10}")
+          f"{repeats} interleaved repeats, wall-time medians (min in brackets)")
+    print(f"{'order':>5} {'jacobian':>9} {'threads':>7} {'cost':>16} {'value+gradient':>18} "
+          f"{'ratio':>6} {'paper':>8}")
     rng = np.random.default_rng(1)
     rows = []
     for k in (1, 3):
-        d = bptt.discretize(problem, N, order=k, jacobian="forward")
         u = 0.1 * rng.standard_normal((N, m))
+        variants = [(jac, th, bptt.discretize(problem, N, order=k, jacobian=jac, threads=th))
+                    for jac in jacobians for th in threads]
+        d0 = variants[0][2]
         try:
-            d.cost(u)
-            d.gradient(u)
+            for _, _, d in variants:
+                d.value_and_gradient(u)
         except bptt.NonFiniteError as exc:
             print(f"{k:>5} not run: {exc}")
             continue
-        tc, tg = _interleaved([lambda: d.cost(u), lambda: d.gradient(u)], repeats)
+        fns = [lambda: d0.cost(u)] + [lambda d=d: d.value_and_gradient(u)
+                                      for _, _, d in variants]
+        tc, *tgs = _interleaved(fns, repeats)
         t0 = time.perf_counter()
-        d.gradient(u, method="paper")
+        d0.gradient(u, method="paper")
         tp = time.perf_counter() - t0
-        ratio = np.median(tg) / np.median(tc)
-        rows.append((k, ratio))
-        print(f"{k:>5} {tc.min()*1e3:>8.2f}ms {np.median(tc)*1e3:>8.2f}ms "
-              f"{tg.min()*1e3:>8.2f}ms {np.median(tg)*1e3:>8.2f}ms {ratio:>7.1f} "
-              f"{tp*1e3:>8.0f}ms")
+        for (jac, th, _), tg in zip(variants, tgs):
+            ratio = np.median(tg) / np.median(tc)
+            rows.append((k, jac, th, ratio))
+            paper = f"{tp * 1e3:>6.0f}ms" if (jac, th) == variants[0][:2] else ""
+            print(f"{k:>5} {jac:>9} {th:>7} {np.median(tc)*1e3:>7.2f} ({tc.min()*1e3:5.2f})ms "
+                  f"{np.median(tg)*1e3:>8.2f} ({tg.min()*1e3:6.2f})ms {ratio:>6.1f} {paper:>8}")
     print(f"finite differences need n + m + 1 = {n + m + 1} model evaluations per step; "
           "target gradient/cost <= 22")
     print("'paper' = one gradient by the dense matrix recursion (28)-(32), for comparison")
+    if label in BEFORE:
+        print(f"before the parallel Jacobians (serial sweep, issue 10): {BEFORE[label]}")
     return rows
 
 
@@ -95,13 +120,15 @@ def _fresh_process(cache_dir):
 
 def compile_times():
     """Time to first result (import, small problem, gradient, 5 iterations) in fresh processes."""
-    print("time to first result in a fresh process (parallel reactions, N = 200, k = 2)")
+    print("time to first result in a fresh process (parallel reactions, N = 200, k = 2, "
+          f"threads {thread_counts()[-1]})")
     print(f"{'cache':>8} {'wall':>8} {'import':>8} {'solve':>8}")
     with tempfile.TemporaryDirectory() as tmp:
         for label in ("cold", "warm", "warm"):
             wall, imp, solve = _fresh_process(tmp)
             print(f"{label:>8} {wall:>7.2f}s {imp:>7.2f}s {solve:>7.2f}s")
-    print("target: <= 3 s warm")
+    print("target: <= 3 s warm; before the parallel Jacobians (issue 10): cold 10.1 s, "
+          "warm about 1 s")
 
 
 def main(argv=None):
@@ -114,7 +141,8 @@ def main(argv=None):
         core()
         print()
         from bptt.reproduce.bench import vehicle_problem_for_bench
-        core(problem=vehicle_problem_for_bench()[0].problem, label="vehicle (Fig. 2 problem)")
+        core(problem=vehicle_problem_for_bench()[0].problem, label="vehicle (Fig. 2 problem)",
+             jacobians=("forward", "analytic"))
     if what in ("compile", "all"):
         print()
         compile_times()
