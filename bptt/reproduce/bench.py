@@ -81,8 +81,10 @@ def jacobian_comparison(iterations: int = 30, repeats: int = 5, results="results
     (``cost_ms``), the gradient's relative error against central differences
     at ``u = 0`` (``error``: max |G - G_central| / max |G_central|) and the
     result of ``iterations`` Dai–Yuan iterations from ``u = 0`` (``cost``,
-    ``history``, ``u``); ``cost_rel_diff`` and ``u_rel_diff``, the relative
-    differences of the two optimisations' final costs and controls.
+    ``history``, ``u``) and ``bitwise_threads``, whether the gradient on one
+    thread is bitwise that on numba's thread count; ``cost_rel_diff`` and
+    ``u_rel_diff``, the relative differences of the two optimisations' final
+    costs and controls.
     """
     disc, s, source = vehicle_problem_for_bench(results)
     pr, n = disc.problem, disc.N
@@ -93,7 +95,7 @@ def jacobian_comparison(iterations: int = 30, repeats: int = 5, results="results
     for jac in ("forward", "analytic"):
         d, d1 = (discretize(pr, n, jacobian=jac, threads=th) for th in (None, 1))
         G = d.gradient(u0)
-        d1.gradient(u0)
+        same = bool(np.array_equal(G, d1.gradient(u0)))
         times = {"cost": [], "vg": [], "vg1": []}
         for _ in range(repeats):     # interleaved, so a slow spell of the machine hits all
             for key, fn in (("cost", lambda: d.cost(u0)), ("vg", lambda: d.value_and_gradient(u0)),
@@ -103,10 +105,11 @@ def jacobian_comparison(iterations: int = 30, repeats: int = 5, results="results
                 times[key].append(time.perf_counter() - t0)
         res, _ = _optimise(d, s, iterations)
         runs[jac] = res
-        out[jac] = {"cost_ms": 1e3 * np.median(times["cost"]),
-                    "time_ms": 1e3 * np.median(times["vg"]),
-                    "time_1_ms": 1e3 * np.median(times["vg1"]),
+        out[jac] = {"cost_ms": 1e3 * float(np.median(times["cost"])),
+                    "time_ms": 1e3 * float(np.median(times["vg"])),
+                    "time_1_ms": 1e3 * float(np.median(times["vg1"])),
                     "error": float(np.abs(G - Gc).max() / np.abs(Gc).max()),
+                    "bitwise_threads": same,
                     "cost": float(res.cost), "history": np.asarray(res.history["cost"]),
                     "u": res.u}
     a, f = runs["analytic"], runs["forward"]
