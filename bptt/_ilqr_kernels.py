@@ -310,6 +310,21 @@ def _cho_solve(L, y):
 
 
 @njit
+def _matmul(P, R, out):
+    """``out = P R``: BLAS from an inner size of 8 on (3-4x faster than loops at 18),
+    loops below it (no call overhead for the 1-3 state examples)."""
+    if P.shape[1] >= 8:
+        np.dot(P, R, out)
+        return
+    out[:, :] = 0.0
+    for r in range(P.shape[0]):
+        for s in range(P.shape[1]):
+            v = P[r, s]
+            for c in range(R.shape[1]):
+                out[r, c] += v * R[s, c]
+
+
+@njit
 def _solve_step(Qu, Qux, Quu, reg, S, L, k, Kg, col):
     """``k = -(Q_uu + reg I)^-1 Q_u``, ``K = -(Q_uu + reg I)^-1 Q_ux``; False if not PD."""
     m, n = Qux.shape
@@ -446,12 +461,11 @@ def riccati(phi, second_order, p, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, V
             for r in range(n):
                 acc += B[r, c] * Vx[r]
             Qu[c] = acc
-        # the O(n^3) products by BLAS (3-4x faster than loops at n = 18)
-        np.dot(Vxx, A, VA)
-        np.dot(Vxx, B, VB)
-        np.dot(A.T, VA, Qxx)
-        np.dot(B.T, VA, Qux)
-        np.dot(B.T, VB, Quu)
+        _matmul(Vxx, A, VA)
+        _matmul(Vxx, B, VB)
+        _matmul(A.T, VA, Qxx)
+        _matmul(B.T, VA, Qux)
+        _matmul(B.T, VB, Quu)
         for r in range(n):
             for c in range(n):
                 Qxx[r, c] += H[r, c]
