@@ -19,7 +19,7 @@ from .steps import initial_rate, step_rule
 
 __all__ = ["minimize", "METHODS"]
 
-METHODS = tuple(DIRECTIONS) + ("l-bfgs-b", "ilqr")
+METHODS = tuple(DIRECTIONS) + ("l-bfgs-b", "ilqr", "ddp")
 
 
 def _converged(rec, it, gn, gtol, ftol, window):
@@ -68,9 +68,10 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
         ``"dai-yuan"`` (eq. (39), the paper's choice), ``"fletcher-reeves"``,
         ``"polak-ribiere"`` (PR+), ``"hestenes-stiefel"``, ``"momentum"``
         (constant ``beta``), ``"gd"`` (eq. (21), beta = 0); beyond the paper,
-        ``"l-bfgs-b"`` (scipy's, fed the same gradient) and ``"ilqr"``
-        (Gauss–Newton Riccati sweep on the same Jacobians, :mod:`bptt.ilqr`;
-        extra keyword ``options`` go to it).
+        ``"l-bfgs-b"`` (scipy's, fed the same gradient), ``"ilqr"`` (Gauss–Newton
+        Riccati sweep on the same Jacobians) and ``"ddp"`` (with the dynamics'
+        second derivatives), both of :mod:`bptt.ilqr`, order 1 only; extra
+        keyword ``options`` go to them.
     step : {"supersab", "constant"}
         Learning-rate rule: scalar SuperSAB, eq. (38), or a constant ``eta0``.
     eta0 : float, optional
@@ -100,7 +101,7 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
         ``message`` saying why the run ended, and the per-iteration ``history``.
     """
     _check(disc, method, max_iter, eta0, ftol, window)
-    if method in ("l-bfgs-b", "ilqr"):
+    if method in ("l-bfgs-b", "ilqr", "ddp"):
         return _beyond_the_paper(method, disc, u0, max_iter, gtol, callback, progress, options)
     if options:
         raise TypeError(f"unexpected keyword arguments for method {method!r}: {sorted(options)}")
@@ -157,8 +158,10 @@ def _beyond_the_paper(method, disc, u0, max_iter, gtol, callback, progress, opti
         from .lbfgsb import lbfgsb
         return lbfgsb(disc, u0, max_iter=max_iter, gtol=gtol, callback=callback,
                       progress=progress, **options)
-    from .ilqr import ilqr
-    return ilqr(disc, u0, max_iter=max_iter, callback=callback, progress=progress, **options)
+    from . import ilqr
+    solver = ilqr.ilqr if method == "ilqr" else ilqr.ddp
+    return solver(disc, u0, max_iter=max_iter, callback=callback, progress=progress, gtol=gtol,
+                  **options)
 
 
 def _no_decrease(rule, it, J, g):
