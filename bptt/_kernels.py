@@ -37,18 +37,16 @@ problem or later calls.
 import os
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+
+from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC,
+                          VECTOR_FN, float64, int64)
 
 # One parallel region per gradient, followed by serial work (the next forward pass):
 # idle OpenMP threads must sleep, not spin. A spinning worker doubled the wall time of
 # the serial forward pass after a gradient on a busy 2-core machine (numba's OpenMP
 # layer; read when the layer starts, so set before any parallel kernel runs).
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-from numba import types
-
-from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC,
-                          VECTOR_FN, float64, int64)
 
 # Jacobian modes, the ``jacobian=`` argument of ``discretize``.
 FORWARD, CENTRAL, ANALYTIC = 0, 1, 2

@@ -74,8 +74,8 @@ def core(N: int = 2000, repeats: int = 15, problem=None, label="oscillator chain
         except bptt.NonFiniteError as exc:
             print(f"{k:>5} not run: {exc}")
             continue
-        fns = [lambda: d0.cost(u)] + [lambda d=d: d.value_and_gradient(u)
-                                      for _, _, d in variants]
+        fns = [lambda d0=d0, u=u: d0.cost(u)] + [lambda d=d, u=u: d.value_and_gradient(u)
+                                                 for _, _, d in variants]
         tc, *tgs = _interleaved(fns, repeats)
         t0 = time.perf_counter()
         d0.gradient(u, method="paper")

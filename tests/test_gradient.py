@@ -259,7 +259,7 @@ def test_derivative_callables_match_central_differences():
         for fn, dfn in ((conftest.nl_running, nl_running_gradient),
                         (conftest.nl_inequality, nl_inequality_jacobian),
                         (conftest.nl_equality, nl_equality_jacobian)):
-            ref = _central(lambda w: fn.py_func(w[:3], w[3:], t, p), z)
+            ref = _central(lambda w, fn=fn, t=t: fn.py_func(w[:3], w[3:], t, p), z)
             np.testing.assert_allclose(dfn.py_func(x, u, t, p), ref, rtol=1e-7, atol=1e-8)
 
 
@@ -280,7 +280,7 @@ def test_exact_cost_row_matches_central_differences(drop):
     for i in range(12):
         t = d.t[i]
         z = np.concatenate([xs[i], u[i]])
-        ref = _central(lambda w: _penalised_running(pr, w[:3], w[3:], t), z)
+        ref = _central(lambda w, t=t: _penalised_running(pr, w[:3], w[3:], t), z)
         row = np.concatenate([X[i, 3, :3], U[i, 3]])
         np.testing.assert_allclose(row, ref, rtol=1e-7, atol=1e-7)
         active += np.sum(conftest.nl_inequality.py_func(xs[i], u[i], t, pr.params) >= 0)

@@ -19,8 +19,8 @@ from numba import njit
 import bptt
 from bptt import _kernels
 from bptt.reproduce import manoeuvres as M
-from bptt.reproduce.cases import TAU, Setting, build
-from conftest import make_nonlinear, nl_dynamics, nl_jacobian, test_control
+from bptt.reproduce.cases import Setting, build
+from conftest import make_nonlinear, nl_jacobian, test_control
 from test_gradient import NL_DERIVATIVES
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "data"))
@@ -195,7 +195,7 @@ def test_manoeuvre_derivatives_match_central_differences(lag):
     """Each derivative callable of bptt.reproduce.manoeuvres against central differences of
     its function, at random states around the manoeuvre (X across the reference's centre,
     where the corridor's slope changes sign)."""
-    d, u = _vehicle("forward", actuators="driver" if lag else "ARS+TVD")
+    d, _ = _vehicle("forward", actuators="driver" if lag else "ARS+TVD")
     p = d.problem.params
     n = d.n_x
     r = np.random.default_rng(11 + lag)
@@ -212,7 +212,7 @@ def test_manoeuvre_derivatives_match_central_differences(lag):
         t = float(r.uniform(0.0, 6.0))
         z = np.concatenate([x, uu])
         for fn, dfn in pairs:
-            ref = _central(lambda w: fn.py_func(w[:n], w[n:], t, p), z)
+            ref = _central(lambda w, fn=fn, t=t: fn.py_func(w[:n], w[n:], t, p), z)
             got = dfn(x, uu, t, p)
             np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6 * max(1, np.abs(ref).max()),
                                        err_msg=f"{dfn.__name__} at X = {X}")

@@ -98,10 +98,10 @@ def jacobian_comparison(iterations: int = 30, repeats: int = 5, results="results
         same = bool(np.array_equal(G, d1.gradient(u0)))
         times = {"cost": [], "vg": [], "vg1": []}
         for _ in range(repeats):     # interleaved, so a slow spell of the machine hits all
-            for key, fn in (("cost", lambda: d.cost(u0)), ("vg", lambda: d.value_and_gradient(u0)),
-                            ("vg1", lambda: d1.value_and_gradient(u0))):
+            for key, fn in (("cost", d.cost), ("vg", d.value_and_gradient),
+                            ("vg1", d1.value_and_gradient)):
                 t0 = time.perf_counter()
-                fn()
+                fn(u0)
                 times[key].append(time.perf_counter() - t0)
         res, _ = _optimise(d, s, iterations)
         runs[jac] = res
