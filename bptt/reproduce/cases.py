@@ -1,7 +1,8 @@
 """The cases of Sec. V.B: horizon and step, the seven optimisations, and how each is built.
 
 Setting as in the paper: t_f = 6 s, tau = 3 ms (N = 2000), first-order Adams;
-exact Jacobians (``bptt.vehicle.jac10``; the paper used forward differences,
+exact Jacobians (``bptt.vehicle.jac10`` and the manoeuvre's exact cost row, evaluated
+in parallel over the time steps; the paper used forward differences,
 ``Setting(jacobian="forward")``). Manoeuvre choices are documented in
 :class:`bptt.reproduce.manoeuvres.DoubleLaneChange`.
 """
@@ -32,16 +33,20 @@ CASES = {
 
 
 class Setting:
-    """Shared configuration of the reproduction (manoeuvre, vehicle, optimiser)."""
+    """Shared configuration of the reproduction (manoeuvre, vehicle, optimiser).
+
+    ``jacobian`` and ``threads`` are those of :func:`bptt.discretize` (threads of the
+    parallel Jacobians; None: numba's thread count; results are bitwise the same)."""
 
     def __init__(self, iterations=400, beta_max=1.0, manoeuvre=None, vehicle_params=None,
-                 order=1, jacobian="analytic"):
+                 order=1, jacobian="analytic", threads=None):
         self.iterations = iterations
         self.beta_max = beta_max
         self.manoeuvre = manoeuvre or DoubleLaneChange()
         self.vp = vehicle_params or vehicle.VehicleParams()
         self.order = order
         self.jacobian = jacobian
+        self.threads = threads
         self.t = np.arange(N + 1) * TAU
 
     def manoeuvre_for(self, actuators):
@@ -81,7 +86,8 @@ def build(setting: Setting, actuators, mu, task, delta_f, ref, exit=True):
     else:
         prob = vehicle_problem(rhs, x0, TF, p, man, task, ref["t"], ref["X"], ref["Y"],
                                exit=exit)
-    return discretize(prob, N, order=setting.order, jacobian=setting.jacobian)
+    return discretize(prob, N, order=setting.order, jacobian=setting.jacobian,
+                      threads=setting.threads)
 
 
 def passive(setting: Setting, mu, delta_f):
