@@ -70,7 +70,8 @@ def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forwar
         (the backward sweep itself is serial). None: numba's current thread
         count (``numba.get_num_threads()``, all cores unless ``NUMBA_NUM_THREADS``
         or ``numba.set_num_threads`` say otherwise). Results are bitwise the
-        same for every thread count.
+        same for every thread count. (With numba's OpenMP layer, idle threads
+        sleep between gradients: ``OMP_WAIT_POLICY=PASSIVE`` unless already set.)
     """
     return Discretization(problem, N, order, jacobian, threads)
 
