@@ -81,11 +81,13 @@ def build(setting: Setting, actuators, mu, task, delta_f, ref, exit=True):
     man = setting.manoeuvre_for(actuators)
     # the driver steers through a first-order lag with a steering-rate cost (chapter 6)
     rhs = driver_rhs if actuators == "driver" else vehicle.rhs10
+    # the exact derivatives only when asked for (compiling jac10 cold takes seconds)
+    exact = setting.jacobian == "analytic"
     if ref is None:
-        prob = vehicle_problem(rhs, x0, TF, p, man, task, exit=exit)
+        prob = vehicle_problem(rhs, x0, TF, p, man, task, exit=exit, exact=exact)
     else:
         prob = vehicle_problem(rhs, x0, TF, p, man, task, ref["t"], ref["X"], ref["Y"],
-                               exit=exit)
+                               exit=exit, exact=exact)
     return discretize(prob, N, order=setting.order, jacobian=setting.jacobian,
                       threads=setting.threads)
 

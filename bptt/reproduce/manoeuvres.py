@@ -398,7 +398,7 @@ def corridor_and_bounds_jacobian(x, u, t, p):
 
 def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: DoubleLaneChange,
                     task: str = "tracking", t_ref=None, X_ref=None, Y_ref=None,
-                    exit: bool = True) -> Problem:
+                    exit: bool = True, exact: bool = True) -> Problem:
     """Assemble a :class:`Problem` for the vehicle.
 
     ``dynamics``: :func:`bptt.vehicle.rhs10` (exact Jacobian ``jac10`` attached), or
@@ -409,6 +409,9 @@ def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: Dou
     ``(X_ref, Y_ref)`` on ``t_ref`` (default: eqs. (41)–(42) on a 1 ms grid).
     ``task="roll"``: cost (43) with corridor (44), exit conditions (45) (unless
     ``exit=False``) and the control bounds.
+    ``exact``: attach the exact derivatives for ``jacobian="analytic"`` (the
+    dynamics' Jacobian, the running cost's gradient and the constraints' Jacobian);
+    False for finite differences only (nothing more to compile).
     """
     if task not in ("tracking", "roll"):
         raise ValueError(f'task must be "tracking" or "roll", got {task!r}')
@@ -425,19 +428,23 @@ def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: Dou
     if lag:
         x0 = np.concatenate([np.asarray(x0, float), [0.0]])
     jac = driver_jac if lag else (jac10 if dynamics is rhs10 else None)
+    if not exact:       # finite differences only: no derivative callables to compile
+        jac = None
     if task == "tracking":
         return Problem(dynamics, x0, tf, 2,
                        running_cost=driver_tracking_cost if lag else tracking_cost,
                        inequality=control_bounds, inequality_weight=manoeuvre.bound_weight,
                        params=p, dynamics_jacobian=jac,
-                       running_cost_gradient=(driver_tracking_cost_gradient if lag
+                       running_cost_gradient=(None if not exact else
+                                              driver_tracking_cost_gradient if lag
                                               else tracking_cost_gradient),
-                       inequality_jacobian=control_bounds_jacobian)
+                       inequality_jacobian=control_bounds_jacobian if exact else None)
     w = np.array([manoeuvre.corridor_weight] * 2 + [manoeuvre.bound_weight] * 4)
     return Problem(dynamics, x0, tf, 2, running_cost=driver_roll_cost if lag else roll_cost,
                    inequality=corridor_and_bounds, inequality_weight=w,
                    final=exit_conditions if exit else None,
                    final_weight=manoeuvre.exit_weight if exit else 0.0, params=p,
                    dynamics_jacobian=jac,
-                   running_cost_gradient=driver_roll_cost_gradient if lag else roll_cost_gradient,
-                   inequality_jacobian=corridor_and_bounds_jacobian)
+                   running_cost_gradient=(None if not exact else
+                                          driver_roll_cost_gradient if lag else roll_cost_gradient),
+                   inequality_jacobian=corridor_and_bounds_jacobian if exact else None)
