@@ -585,34 +585,6 @@ def point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, p, mode, exact, fd, 
     return 0
 
 
-@njit(int64(*_FNS, JACOBIAN_FN, VEC, VEC, VEC, int64, VEC, VEC, float64, VEC, float64,
-            MAT, MAT, MAT, MAT), cache=True)
-def point_jacobian(phi, F0, g, h, jac_fn, wg, wh, p, mode, x, u, t, fb, fcb, JX, JU,
-                   JcX, JcU):
-    """Basic Jacobians ``X = df/dx``, ``U = df/du`` at one point, eq. (36), stored densely:
-    ``JX`` (n x n), ``JU`` (n x m) the dynamics rows, ``JcX``/``JcU`` (1 x n, 1 x m) the
-    cost-state row.
-
-    The cost row is by differences in every mode (central with ANALYTIC): no
-    derivative callables of the running cost. Kept with this signature for
-    :mod:`bptt._ilqr_kernels`; :func:`point_columns` takes them.
-    """
-    n = x.size
-    m = u.size
-    B = np.empty((n + m, n + 1))
-    # dF0, dg, dh are never called with exact = 0: phi and jac_fn only fill their types
-    _point_columns(phi, F0, g, h, jac_fn, phi, jac_fn, jac_fn, wg, wh, mode, 0, ALL_PARTS,
-                   x.copy(), u.copy(), t, p.copy(), fb, fcb, B, np.empty(n), np.empty(n))
-    for j in range(n + m):
-        if j < n:
-            JX[:, j] = B[j, :n]
-            JcX[0, j] = B[j, n]
-        else:
-            JU[:, j - n] = B[j, :n]
-            JcU[0, j - n] = B[j, n]
-    return 0
-
-
 @njit(int64(*_FNS, VEC, VEC, VEC, VEC, VEC, float64, float64, VEC, float64, MAT, MAT, VEC),
       cache=True)
 def rk4_stages(phi, F0, g, h, wg, wh, p, x, u, t, tau, f1, fc1, Z, K, Kc):
