@@ -47,8 +47,10 @@ import time
 
 import numpy as np
 
-__all__ = ["PROBLEMS", "DEFAULT", "casadi_model", "check_costs", "ipopt_solver", "run_bptt",
-           "run_ipopt", "compare", "main"]
+__all__ = ["PROBLEMS", "DEFAULT", "BPTT_METHODS", "IPOPT_ALL", "casadi_model", "check_costs",
+           "ipopt_solver", "trace_bptt", "trace_ipopt", "run_bptt", "run_ipopt", "compare",
+           "have_casadi", "study", "reach", "table_rows", "markdown_table", "plot_convergence",
+           "vehicle_study", "vehicle_rows", "VEHICLE_BUDGET", "main"]
 
 
 # ---------------------------------------------------------------- the problems, twice
@@ -260,7 +262,8 @@ def ipopt_solver(name, N, shooting="multiple", hessian="exact", tol=1e-10, max_i
     rec = _Record()
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": tol,
             "ipopt.max_iter": max_iter, "ipopt.hessian_approximation": hessian,
-            "ipopt.linear_solver": "mumps", "iteration_callback": rec}
+            "ipopt.linear_solver": "mumps", "iteration_callback": rec,
+            "show_eval_warnings": False}
     solver = ca.nlpsol("solver", "ipopt", {"x": w, "f": J, "g": gcon}, opts)
     setup = time.perf_counter() - t0
 
@@ -289,29 +292,58 @@ def _first_hit(costs, times, target):
     return None, None
 
 
-def run_bptt(disc, u0, method, target=-np.inf, max_iter=3000):
-    """One timed run; stops at the first iterate with cost <= ``target``.
+def trace_bptt(disc, u0, method, target=-np.inf, max_iter=3000):
+    """One timed bptt run, stopped at the first iterate with cost <= ``target``.
 
-    Returns ``(iterations, seconds)`` to the target (None if not reached) and
-    the final cost.
+    Returns a dict of arrays ``cost``, ``time`` (s from the call) and ``iteration``
+    (the solver's count, rejected steps included) at the start and after every
+    accepted step, plus ``final_cost``, ``status`` and the final ``u`` and ``states``.
     """
     from .ilqr import ddp, ilqr
     from .optimize import minimize
-    times, costs, its = [], [], []
+    times, costs, its = [0.0], [float(disc.cost(u0))], [0]
     ts = time.perf_counter()
 
     def cb(it, u, J, gn):
         times.append(time.perf_counter() - ts)
         costs.append(J)
-        its.append(it)                  # iterations so far, rejected steps included
+        its.append(it)
         return J <= target
 
     if method in ("ilqr", "ddp"):
         res = (ilqr if method == "ilqr" else ddp)(disc, u0, max_iter=max_iter, callback=cb)
     else:
         res = minimize(disc, u0, method=method, max_iter=max_iter, callback=cb)
-    k, t = _first_hit(costs, times, target)
-    return (None if k is None else its[k]), t, res.cost
+    return {"cost": np.array(costs), "time": np.array(times), "iteration": np.array(its),
+            "final_cost": float(res.cost), "status": res.status, "u": res.u,
+            "states": res.states}
+
+
+def run_bptt(disc, u0, method, target=-np.inf, max_iter=3000):
+    """One timed run; stops at the first iterate with cost <= ``target``.
+
+    Returns ``(iterations, seconds)`` to the target (None if not reached) and
+    the final cost.
+    """
+    tr = trace_bptt(disc, u0, method, target, max_iter)
+    k, t = _first_hit(tr["cost"], tr["time"], target)
+    return (None if k is None else int(tr["iteration"][k])), t, tr["final_cost"]
+
+
+def trace_ipopt(disc, solve, u0):
+    """One IPOPT run as a trace (see :func:`trace_bptt`); the cost of each iterate is
+    that of its controls, simulated afterwards (not timed). Iteration 0 is IPOPT's
+    starting point. Also ``total`` (s), ``ipopt_iter`` and ``status``."""
+    Us, ts, total, n_it, status = solve(u0, disc.simulate(u0))
+    costs = []
+    for U in Us:
+        try:
+            costs.append(disc.cost(U))
+        except FloatingPointError:
+            costs.append(np.inf)
+    return {"cost": np.array(costs), "time": np.asarray(ts, float),
+            "iteration": np.arange(len(costs)), "final_cost": costs[-1] if costs else np.nan,
+            "status": status, "total": total, "ipopt_iter": n_it}
 
 
 def run_ipopt(disc, solve, u0, target=-np.inf):
@@ -319,15 +351,9 @@ def run_ipopt(disc, solve, u0, target=-np.inf):
 
     The iteration callback also fires for IPOPT's starting point (iteration 0).
     """
-    Us, ts, total, n_it, status = solve(u0, disc.simulate(u0))
-    costs = []
-    for U in Us:                          # simulated afterwards, not timed
-        try:
-            costs.append(disc.cost(U))
-        except FloatingPointError:
-            costs.append(np.inf)
-    k, t = _first_hit(costs, ts, target)
-    return k, t, total, n_it, (costs[-1] if costs else np.nan), status
+    tr = trace_ipopt(disc, solve, u0)
+    k, t = _first_hit(tr["cost"], tr["time"], target)
+    return k, t, tr["total"], tr["ipopt_iter"], tr["final_cost"], tr["status"]
 
 
 def compare(name, N=None, repeats=3, rtol=1e-6, ipopt=("multiple:exact",),
@@ -404,6 +430,210 @@ def compare(name, N=None, repeats=3, rtol=1e-6, ipopt=("multiple:exact",),
                     f"J = {row['final_cost']:.10g}")
         out(f"  {row['method']:<26}{it:>11}{sec:>10}{best:>9}{ratio:>9}   {note}")
     return rows
+
+
+# ---------------------------------------------------------------- chapter 8
+#: bptt's methods in the chapter: the paper's, quasi-Newton, the two Riccati sweeps
+BPTT_METHODS = ("dai-yuan", "l-bfgs-b", "ilqr", "ddp")
+#: IPOPT configurations (shooting:hessian)
+IPOPT_ALL = ("multiple:exact", "multiple:limited-memory", "single:exact",
+             "single:limited-memory")
+_LABEL = {"dai-yuan": "bptt DY + SuperSAB", "l-bfgs-b": "bptt L-BFGS-B", "ilqr": "bptt iLQR",
+          "ddp": "bptt DDP"}
+
+
+def have_casadi():
+    """CasADi importable? (the chapter's IPOPT rows need it; bptt's do not)"""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+#: how IPOPT and bptt say a run ended well (for the best cost; a diverged run is excluded)
+_SOUND = ("converged", "max_iter", "callback", "no_progress", "Solve_Succeeded",
+          "Solved_To_Acceptable_Level")
+
+
+def _best(runs):
+    finals = [np.min(r["cost"]) for r in runs.values() if r["status"] in _SOUND]
+    return float(min(finals)) if finals else -np.inf
+
+
+def study(name, N=None, ipopt=IPOPT_ALL, bptt_methods=BPTT_METHODS, rtol=1e-6, max_iter=3000,
+          ipopt_max_iter=3000):
+    """Every method once on problem ``name``, traced (cost against iterations and seconds).
+
+    The Riccati methods and IPOPT run to their own convergence first; their best
+    final cost sets the stopping target ``J_best (1 + rtol)`` of the first-order
+    methods (DY, L-BFGS-B), which stop there or at ``max_iter``. ``J_best`` is then
+    the lowest final cost of the runs that ended well (a run that failed, e.g. IPOPT
+    diverging to ``J -> -inf`` on a penalised problem unbounded below, is not counted;
+    :func:`table_rows` marks it). Without CasADi the IPOPT runs are skipped
+    and listed in ``missing``. Returns a dict: problem, N, J0 (bptt's cost at the
+    initial guess), J0_casadi (None without CasADi), J_best, runs (label -> trace of
+    :func:`trace_bptt`/:func:`trace_ipopt`), setup (label -> CasADi set-up s), missing.
+    """
+    from .discrete import discretize
+    pr, uc = _bptt_problem(name)
+    N = N or PROBLEMS[name][1]
+    d = discretize(pr, N, order=1, threads=1)
+    u0 = np.full((N, pr.n_u), uc)
+    out = {"problem": name, "N": N, "J0": float(d.cost(u0)), "J0_casadi": None, "runs": {},
+           "setup": {}, "missing": []}
+    if have_casadi():
+        out["J0_casadi"] = check_costs(name, N, u0)[0]
+    else:
+        out["missing"] = [f"IPOPT {s}" for s in ipopt]
+        ipopt = ()
+    for meth in bptt_methods:                 # warm numba (cache loads, first calls)
+        trace_bptt(d, u0, meth, max_iter=2)
+    second = [m for m in bptt_methods if m in ("ilqr", "ddp")]
+    for meth in second:
+        out["runs"][_LABEL[meth]] = trace_bptt(d, u0, meth, max_iter=200)
+    for spec in ipopt:
+        solve, setup = ipopt_solver(name, N, *spec.split(":"), max_iter=ipopt_max_iter)
+        out["setup"][f"IPOPT {spec}"] = setup
+        out["runs"][f"IPOPT {spec}"] = trace_ipopt(d, solve, u0)
+    J = _best(out["runs"])
+    for meth in bptt_methods:
+        if meth not in second:
+            out["runs"][_LABEL[meth]] = trace_bptt(d, u0, meth, J + rtol * abs(J), max_iter)
+    out["J_best"] = _best(out["runs"])
+    return out
+
+
+def reach(tr, J_best, rel):
+    """``(iterations, seconds)`` of the first iterate of trace ``tr`` within ``rel`` of
+    ``J_best`` (relative), or ``(None, None)``."""
+    k, t = _first_hit(tr["cost"], tr["time"], J_best + rel * abs(J_best))
+    return (None, None) if k is None else (int(tr["iteration"][k]), float(t))
+
+
+def table_rows(st, rels=(1e-3, 1e-6)):
+    """Rows of the chapter's table for one :func:`study`: per method, iterations and
+    seconds to each ``rel`` of the best cost, the final cost and how the run ended."""
+    rows = []
+    for lab, tr in st["runs"].items():
+        row = {"problem": st["problem"], "N": st["N"], "method": lab,
+               "final_cost": float(np.min(tr["cost"])), "status": tr["status"],
+               "iterations_run": int(tr["iteration"][-1])}
+        # failed below the best: passing the target on the way down is no hit
+        J, Jb = row["final_cost"], st["J_best"]
+        row["failed"] = tr["status"] not in _SOUND and not J >= Jb - 1e-3 * abs(Jb)
+        for r in rels:
+            row[r] = (None, None) if row["failed"] else reach(tr, st["J_best"], r)
+        rows.append(row)
+    for lab in st["missing"]:
+        rows.append({"problem": st["problem"], "N": st["N"], "method": lab, "missing": True})
+    return rows
+
+
+def _cell(hit, failed=False):
+    k, t = hit
+    if failed:
+        return "failed"
+    return "not reached" if k is None else f"{k} it, {t:.3g} s"
+
+
+def markdown_table(rows, rels=(1e-3, 1e-6)):
+    """A Markdown table of :func:`table_rows` (``|`` in cells escaped)."""
+    head = ["problem", "method"] + [f"to {r:g} of best" for r in rels] + ["final J", "ended"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        if row.get("missing"):
+            cells = [f"{row['problem']}, N = {row['N']}", row["method"]] + \
+                ["CasADi not installed"] + [""] * (len(head) - 3)
+        else:
+            cells = ([f"{row['problem']}, N = {row['N']}", row["method"]] +
+                     [_cell(row[r], row["failed"]) for r in rels] +
+                     [f"{row['final_cost']:.10g}",
+                      f"{row['status']} after {row['iterations_run']} it"])
+        lines.append("| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_convergence(st, axes, floor=1e-12):
+    """Relative cost gap ``(J - J_best)/|J_best|`` against iterations (``axes[0]``) and
+    seconds (``axes[1]``) for every run of a :func:`study` that did not fail."""
+    for lab, tr in st["runs"].items():
+        if not np.min(tr["cost"]) >= st["J_best"] - 1e-3 * abs(st["J_best"]):
+            continue
+        gap = np.maximum((np.minimum.accumulate(tr["cost"]) - st["J_best"]) /
+                         abs(st["J_best"]), floor)
+        style = "-" if lab.startswith("bptt") else "--"
+        axes[0].semilogy(tr["iteration"], gap, style, label=lab, drawstyle="steps-post")
+        axes[1].loglog(np.maximum(tr["time"], 1e-4), gap, style, label=lab,
+                       drawstyle="steps-post")
+    for ax, xl in zip(axes, ("iteration", "wall time (s)")):
+        ax.set_xlabel(xl)
+        ax.set_ylabel("(J - J_best) / |J_best|  (-)")
+        ax.axhline(1e-3, color="0.7", lw=0.8)
+        ax.axhline(1e-6, color="0.7", lw=0.8)
+        ax.set_title(f"{st['problem']}, N = {st['N']}")
+    return axes
+
+
+#: iteration caps of :func:`vehicle_study` (the first-order methods stop earlier, at the target)
+VEHICLE_BUDGET = {"ilqr": 40, "l-bfgs-b": 1000, "dai-yuan": 2500}
+
+
+def vehicle_study(budget=None, rel=5e-3, best_known=None, threads=1):
+    """bptt's methods side by side on the Fig. 1 and Fig. 2 problems (Sec. V.C).
+
+    Fig. 1 (ideal driver, mu = 1) from ``u = 0``; Fig. 2 (ARS + TVD, mu = 0.6)
+    replays the front steering of the lowest-cost Fig. 1 run and tracks its
+    reached path, as :mod:`bptt.reproduce.runner` does. Every method starts from
+    ``u = 0``. iLQR runs to convergence (or its cap in ``budget``) first; DY +
+    SuperSAB and L-BFGS-B then stop at the first iterate within ``rel`` of the
+    best cost so far, or at their caps. The best cost known is the lowest any
+    run found (or ``best_known[case]`` if lower). Returns
+    ``{case: {"runs": traces, "J_best": float, "rel": rel}}``.
+    """
+    from .reproduce.cases import N, Setting, build, record
+    budget = {**VEHICLE_BUDGET, **(budget or {})}
+    best_known = best_known or {}
+    s = Setting()
+    out = {}
+    spec = {"fig1": ("driver", 1.0, None, None)}
+    for case in ("fig1", "fig2"):
+        if case == "fig2":
+            base = min(out["fig1"]["runs"].values(), key=lambda r: r["final_cost"])
+            rec = record(base["states"], base["u"], s.t, d.problem.params, "driver")
+            spec["fig2"] = ("ARS+TVD", 0.6, rec["delta_f"][:N].copy(),
+                            {"t": s.t, "X": rec["X"], "Y": rec["Y"]})
+        act, mu, df, ref = spec[case]
+        d = build(s, act, mu, "tracking", df, ref)
+        d.threads = threads
+        u0 = np.zeros((N, 2))
+        for meth in budget:                       # warm numba
+            trace_bptt(d, u0, meth, max_iter=1)
+        runs = {}
+        for m in sorted(budget, key=lambda m: m not in ("ilqr", "ddp")):
+            Jb = min([_best(runs)] + ([best_known[case]] if case in best_known else []))
+            target = Jb + rel * abs(Jb) if m not in ("ilqr", "ddp") else -np.inf
+            runs[_LABEL[m]] = trace_bptt(d, u0, m, target, max_iter=budget[m])
+        J = min([_best(runs)] + ([best_known[case]] if case in best_known else []))
+        out[case] = {"runs": runs, "J_best": J, "rel": rel, "problem": case, "N": N}
+    return out
+
+
+def vehicle_rows(vs):
+    """Markdown table of :func:`vehicle_study`: iterations and seconds to ``rel`` of the
+    best cost, final cost and its gap, and the speed-up against DY + SuperSAB."""
+    lines = ["| case | method | iterations to the target | seconds to the target | "
+             "final J | final gap | DY time / this time |", "|" + "---|" * 7]
+    for case, st in vs.items():
+        dy = reach(st["runs"][_LABEL["dai-yuan"]], st["J_best"], st["rel"])[1]
+        for lab, tr in st["runs"].items():
+            k, t = reach(tr, st["J_best"], st["rel"])
+            gap = (tr["final_cost"] - st["J_best"]) / abs(st["J_best"])
+            ratio = f"{dy / t:.1f}" if (dy is not None and t) else "-"
+            lines.append(f"| {case} | {lab} | {'not reached' if k is None else k} | "
+                         f"{'-' if t is None else f'{t:.2f}'} | {tr['final_cost']:.6g} | "
+                         f"{gap:.2e} | {ratio} |")
+    return "\n".join(lines)
 
 
 def main(argv=None):
