@@ -9,5 +9,6 @@ chapters:
   - file: notebooks/05_vehicle
   - file: notebooks/06_tracking
   - file: notebooks/07_roll
+  - file: notebooks/08_against_tools
   - file: notation
   - file: references
