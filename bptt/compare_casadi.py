@@ -575,8 +575,8 @@ def plot_convergence(st, axes, floor=1e-12):
     return axes
 
 
-#: iteration caps of :func:`vehicle_study` (the first-order methods stop earlier, at the target)
-VEHICLE_BUDGET = {"ilqr": 40, "l-bfgs-b": 1000, "dai-yuan": 2500}
+#: iterations of :func:`vehicle_study` (iLQR: a cap; it converges sooner)
+VEHICLE_BUDGET = {"ilqr": 40, "l-bfgs-b": 600, "dai-yuan": 1500}
 
 
 def vehicle_study(budget=None, rel=5e-3, best_known=None, threads=1):
@@ -585,10 +585,9 @@ def vehicle_study(budget=None, rel=5e-3, best_known=None, threads=1):
     Fig. 1 (ideal driver, mu = 1) from ``u = 0``; Fig. 2 (ARS + TVD, mu = 0.6)
     replays the front steering of the lowest-cost Fig. 1 run and tracks its
     reached path, as :mod:`bptt.reproduce.runner` does. Every method starts from
-    ``u = 0``. iLQR runs to convergence (or its cap in ``budget``) first; DY +
-    SuperSAB and L-BFGS-B then stop at the first iterate within ``rel`` of the
-    best cost so far, or at their caps. The best cost known is the lowest any
-    run found (or ``best_known[case]`` if lower). Returns
+    ``u = 0`` and runs its ``budget`` of iterations (iLQR stops sooner when it
+    converges). The best cost known is the lowest any run found (or
+    ``best_known[case]`` if lower). Returns
     ``{case: {"runs": traces, "J_best": float, "rel": rel}}``.
     """
     from .reproduce.cases import N, Setting, build, record
@@ -609,11 +608,7 @@ def vehicle_study(budget=None, rel=5e-3, best_known=None, threads=1):
         u0 = np.zeros((N, 2))
         for meth in budget:                       # warm numba
             trace_bptt(d, u0, meth, max_iter=1)
-        runs = {}
-        for m in sorted(budget, key=lambda m: m not in ("ilqr", "ddp")):
-            Jb = min([_best(runs)] + ([best_known[case]] if case in best_known else []))
-            target = Jb + rel * abs(Jb) if m not in ("ilqr", "ddp") else -np.inf
-            runs[_LABEL[m]] = trace_bptt(d, u0, m, target, max_iter=budget[m])
+        runs = {_LABEL[m]: trace_bptt(d, u0, m, max_iter=it) for m, it in budget.items()}
         J = min([_best(runs)] + ([best_known[case]] if case in best_known else []))
         out[case] = {"runs": runs, "J_best": J, "rel": rel, "problem": case, "N": N}
     return out
@@ -621,17 +616,23 @@ def vehicle_study(budget=None, rel=5e-3, best_known=None, threads=1):
 
 def vehicle_rows(vs):
     """Markdown table of :func:`vehicle_study`: iterations and seconds to ``rel`` of the
-    best cost, final cost and its gap, and the speed-up against DY + SuperSAB."""
+    best cost, the run's length, final cost and gap, and the speed-up against DY +
+    SuperSAB (a lower bound "> x" when DY never got there: its whole run / this time)."""
     lines = ["| case | method | iterations to the target | seconds to the target | "
-             "final J | final gap | DY time / this time |", "|" + "---|" * 7]
+             "run (it, s, ended) | final J | final gap | DY time / this time |",
+             "|" + "---|" * 8]
     for case, st in vs.items():
-        dy = reach(st["runs"][_LABEL["dai-yuan"]], st["J_best"], st["rel"])[1]
+        trdy = st["runs"][_LABEL["dai-yuan"]]
+        dy = reach(trdy, st["J_best"], st["rel"])[1]
         for lab, tr in st["runs"].items():
             k, t = reach(tr, st["J_best"], st["rel"])
             gap = (tr["final_cost"] - st["J_best"]) / abs(st["J_best"])
-            ratio = f"{dy / t:.1f}" if (dy is not None and t) else "-"
+            ratio = "-"
+            if t and lab != _LABEL["dai-yuan"]:
+                ratio = f"{dy / t:.1f}" if dy is not None else f"> {trdy['time'][-1] / t:.1f}"
             lines.append(f"| {case} | {lab} | {'not reached' if k is None else k} | "
-                         f"{'-' if t is None else f'{t:.2f}'} | {tr['final_cost']:.6g} | "
+                         f"{'-' if t is None else f'{t:.2f}'} | {tr['iteration'][-1]}, "
+                         f"{tr['time'][-1]:.1f}, {tr['status']} | {tr['final_cost']:.6g} | "
                          f"{gap:.2e} | {ratio} |")
     return "\n".join(lines)
 
