@@ -55,9 +55,6 @@ export NUMBA_CACHE_DIR=${NUMBA_CACHE_DIR:-$root/.numba_cache}
 # Inline backend, whatever the caller set: with MPLBACKEND=Agg (as for the
 # tests) the kernels would render no figure and the pages would have no plots.
 export MPLBACKEND=module://matplotlib_inline.backend_inline
-# No progress bars in the static pages: a frozen tqdm widget (red when an
-# optimiser stops before max_iter) reads as a failure.  Live readers keep them.
-export TQDM_DISABLE=1
 
 # 4. Build.  --all makes Sphinx re-read, and so re-execute (execute_notebooks:
 # force), every page, also those whose source did not change since the last
