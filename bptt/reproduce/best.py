@@ -7,8 +7,7 @@ same discrete problems (Figs. 2–5 and 7 with the stored Fig. 1 steering and
 path), and tries to beat each converged cost: L-BFGS-B run on far longer
 (``gtol`` off, until its line search fails), iLQR from that point (Gauss–Newton
 Riccati sweeps on the same Jacobians, :mod:`bptt.ilqr`), Dai–Yuan + SuperSAB
-run on from the converged control, and for the problems that start from
-``u = 0`` (Figs. 1, 6) L-BFGS-B restarted from ``u = 0``. Writes
+run on from the converged control, and L-BFGS-B restarted from ``u = 0``. Writes
 ``best_known.json`` (per case: the cost it started from, the best found and by
 which run) and adds ``best_known_cost`` / ``gap`` to ``results.json``.
 """
@@ -41,11 +40,16 @@ def _problems(results, recs):
         yield name, src, build(s, act, mu, task, df, ref, exit=name != "fig7")
 
 
-def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, log=print):
+def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, cases=None, log=print):
+    """Try to beat every converged case (or those named in ``cases``); entries of other
+    cases already in ``best_known.json`` are kept."""
     results, recs = load(out)
+    path = os.path.join(out, "best_known.json")
     best = {"runs": {"lbfgs_iter": lbfgs_iter, "ilqr_iter": ilqr_iter, "dy_iter": dy_iter},
             "cases": {}}
     for name, src, disc in _problems(results, recs):
+        if cases is not None and name not in cases:
+            continue
         u = np.ascontiguousarray(recs[name]["u"], float)
         start = float(disc.cost(u))
         stored = results["cases"][name]["final_cost"]
@@ -61,9 +65,9 @@ def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, log=print):
         dy = minimize(disc, u, method="dai-yuan", max_iter=dy_iter,
                       beta_max=results["setting"]["beta_max"])
         tries["dai-yuan, run on"] = dy.cost
-        if src == "optimised":
-            r0 = minimize(disc, np.zeros_like(u), method="l-bfgs-b", max_iter=lbfgs_iter)
-            tries["l-bfgs-b from u = 0"] = r0.cost
+        # a restart: the problems are not convex (warm starts can sit in another basin)
+        r0 = minimize(disc, np.zeros_like(u), method="l-bfgs-b", max_iter=lbfgs_iter)
+        tries["l-bfgs-b from u = 0"] = r0.cost
         by = min(tries, key=tries.get)
         best["cases"][name] = {"start_cost": start, "best_cost": float(tries[by]), "by": by,
                                "tries": {k: float(v) for k, v in tries.items()},
@@ -71,8 +75,12 @@ def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, log=print):
         log(f"{name}: converged J = {start:.7g}; best {tries[by]:.7g} by {by} "
             f"(gap {(start - tries[by]) / abs(tries[by]):.2e}); " +
             ", ".join(f"{k}: {v:.7g}" for k, v in tries.items()))
-    with open(os.path.join(out, "best_known.json"), "w") as fh:
+    if os.path.exists(path):
+        with open(path) as fh:
+            best["cases"] = {**json.load(fh)["cases"], **best["cases"]}
+    with open(path, "w") as fh:
         json.dump(best, fh, indent=1)
+    results, _ = load(out)
     add_best_known(results, out)
     with open(os.path.join(out, "results.json"), "w") as fh:
         json.dump(results, fh, indent=1, default=float)
@@ -120,13 +128,15 @@ def main(argv=None):
     ap.add_argument("--lbfgs-iter", type=int, default=1500)
     ap.add_argument("--ilqr-iter", type=int, default=10)
     ap.add_argument("--dy-iter", type=int, default=300)
+    ap.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
     ap.add_argument("--speed", action="store_true",
                     help="instead: Fig. 1 from u = 0 by Dai-Yuan and L-BFGS-B, run long")
     a = ap.parse_args(argv)
     if a.speed:
         speed_fig1(a.out)
     else:
-        study(a.out, a.lbfgs_iter, a.ilqr_iter, a.dy_iter)
+        study(a.out, a.lbfgs_iter, a.ilqr_iter, a.dy_iter,
+              a.cases.split(",") if a.cases else None)
 
 
 if __name__ == "__main__":

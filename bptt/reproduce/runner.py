@@ -140,18 +140,19 @@ def _chain(s, solve, tag, log):
     return cases, recs, disc1
 
 
-def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e-3, window=50,
+def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e-4, window=50,
         max_converge=3000, progress=True, figures=True, log=print):
     """Run every case twice; write results.json, trajectories.npz and the figures to ``out``.
 
     1. **Budget** (the paper): Dai–Yuan + SuperSAB, ``M = iterations`` from
        ``u = 0``, ``beta_max`` (default 1, the paper's safe value). Stored under
        ``results["budget"]``, records ``budget_<case>``; claim 6 is judged here.
-    2. **Converged** (beyond the paper): each case warm-started from its budgeted
-       control and run on by L-BFGS-B with the same gradient until the best cost
-       falls by at most ``ftol`` (relative) over ``window`` iterations
-       (:func:`window_test`). Figs. 2–5 and 7 take the converged Fig. 1's
-       steering and path. Stored under ``results["cases"]``; claims 1–5 are
+    2. **Converged** (beyond the paper): ``M`` Dai–Yuan iterations from ``u = 0``,
+       then L-BFGS-B with the same gradient until the best cost falls by at most
+       ``ftol`` (relative) over ``window`` iterations (:func:`window_test`).
+       Figs. 1 and 6 continue their budgeted runs (same problems); Figs. 2–5
+       and 7 take the converged Fig. 1's steering and path, so they are other
+       problems than the budget's and get their own Dai–Yuan start. Stored under ``results["cases"]``; claims 1–5 are
        judged here.
 
     The convergence study repeats the budgeted Fig. 1 with the other cap (1.2,
@@ -165,8 +166,8 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
     results = {"setting": {"tf": TF, "tau": TAU, "N": N, "order": s.order,
                            "jacobian": s.jacobian, "method": "dai-yuan + supersab",
                            "iterations": iterations, "beta_max": s.beta_max,
-                           "converged": {"method": "l-bfgs-b (beyond the paper), warm start "
-                                                   "from the budgeted Dai-Yuan run",
+                           "converged": {"method": "M Dai-Yuan iterations from u = 0, then "
+                                                   "l-bfgs-b (beyond the paper)",
                                          "ftol": ftol, "window": window,
                                          "max_iter": max_converge},
                            "manoeuvre": {k: getattr(man, k) for k in man.__dataclass_fields__}}}
@@ -181,7 +182,17 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
         return res, time.perf_counter() - t0, np.asarray(res.history["cost"])
 
     def solve_converged(name, disc):
-        b = budget[name]
+        # Figs. 1, 6 solve the budget's own problems: continue the budgeted run. Figs. 2-5, 7
+        # replay another steering (and track another path): a budget-like Dai-Yuan run from
+        # u = 0 on the new problem first (measured: warm starts from the budgeted controls spun
+        # the wet-road car and stalled at 15-25x the cost; L-BFGS-B from u = 0 stalled after
+        # 3 iterations on Fig. 7)
+        same = CASES[name][4] == "optimised"
+        t0 = time.perf_counter()
+        b = budget[name] if same else minimize(disc, np.zeros((N, 2)), method="dai-yuan",
+                                               max_iter=iterations, beta_max=s.beta_max,
+                                               progress=progress)
+        t_dy = results["budget"][name]["wall_time_s"] if same else time.perf_counter() - t0
         t0 = time.perf_counter()
         res = minimize(disc, b.u, method="l-bfgs-b", max_iter=max_converge,
                        callback=window_test(ftol, window), progress=progress)
@@ -189,7 +200,7 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
             res.status = "converged"
             res.message = (f"converged: the best cost fell by <= {ftol:g} (relative) over the "
                            f"last {window} iterations, after {res.n_iter} L-BFGS-B iterations")
-        wall = time.perf_counter() - t0 + results["budget"][name]["wall_time_s"]
+        wall = time.perf_counter() - t0 + t_dy
         hist = np.concatenate([b.history["cost"], res.history["cost"][1:]])
         return res, wall, hist
 
@@ -326,7 +337,7 @@ def main(argv=None):
                     help="plain-gradient iterations for the convergence claim")
     ap.add_argument("--beta-max", type=float, default=1.0,
                     help="cap of eq. (39) for every case (default 1)")
-    ap.add_argument("--ftol", type=float, default=1e-3,
+    ap.add_argument("--ftol", type=float, default=1e-4,
                     help="converged runs: relative fall of the best cost over --window")
     ap.add_argument("--window", type=int, default=50, help="window of the --ftol test")
     ap.add_argument("--max-converge", type=int, default=3000,
