@@ -24,7 +24,7 @@ exclude_patterns:
 
 execute:
   execute_notebooks: force   # re-run every chapter on every build (cache mode misses changes in bptt/)
-  timeout: 300               # seconds per cell (nbval: --nbval-cell-timeout=300): the slowest cell, chapter 4 §4.6, takes up to ~100 s on a busy 2-core machine
+  timeout: 600               # seconds per cell (nbval: --nbval-cell-timeout=600): 3x the slowest cell measured (chapter 8 IPOPT study, ~200 s on a busy 2-core machine)
   allow_errors: false        # stop a notebook at its first failing cell ...
   raise_on_error: true       # ... and make the whole build exit non-zero
   show_tb: true              # print the traceback of the failing cell
