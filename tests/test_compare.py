@@ -10,13 +10,14 @@ import pytest
 
 from bptt import compare_casadi as C
 from bptt import discretize
+from conftest import make_lq
 from test_ilqr import _riccati_controls
 
 N = 60
 
 
 def _lq_optimum(n):
-    pr, _ = C._bptt_problem("lq")
+    pr = make_lq()                      # the tests' LQ problem, which compare_casadi restates
     d = discretize(pr, n, order=1)
     return d.cost(_riccati_controls(pr, n))
 
