@@ -133,8 +133,27 @@ class _NoBar:
         pass
 
 
+class _Bar:
+    """A tqdm bar that ends full when the run stops early (a stop is not a failure:
+    the notebook bar would otherwise stay red at, e.g., 9 %)."""
+
+    def __init__(self, total, desc):
+        from tqdm.auto import tqdm
+        self._bar = tqdm(total=total, desc=desc, leave=True)
+
+    def update(self, n=1):
+        self._bar.update(n)
+
+    def set_postfix(self, **kw):
+        self._bar.set_postfix(**kw)
+
+    def close(self):
+        if self._bar.n < self._bar.total:
+            self._bar.total = self._bar.n
+            self._bar.refresh()
+        self._bar.close()
+
+
 def progress_bar(progress, total, desc):
-    if not progress:
-        return _NoBar()
-    from tqdm.auto import tqdm
-    return tqdm(total=total, desc=desc, leave=True)
+    """A progress bar (``update``, ``set_postfix``, ``close``), or a silent stand-in."""
+    return _Bar(total, desc) if progress else _NoBar()
