@@ -35,8 +35,14 @@ One thread: bptt's Jacobians run with ``threads=1``; for BLAS and MUMPS set
 ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1`` in the shell (they are read when
 the libraries load, before this module runs).
 
-CasADi is an optional dependency of this script only (``pip install casadi``);
-it is imported when needed.
+Chapter 8 of the book calls :func:`study` (one traced run of every method on
+one problem), :func:`table_rows` / :func:`markdown_table`, :func:`plot_convergence`
+and, for the vehicle problems of Figs. 1 and 2 (bptt's methods only),
+:func:`vehicle_study` / :func:`vehicle_rows`.
+
+CasADi is an optional dependency (``pip install -e .[compare]``), imported when
+needed; without it :func:`study` runs bptt's methods and lists the IPOPT rows as
+missing.
 """
 
 from __future__ import annotations

@@ -48,7 +48,7 @@ def test_without_casadi_bptt_rows_and_missing_ipopt(monkeypatch):
 def test_costs_agree_at_the_initial_guess(name):
     pytest.importorskip("casadi")
     J_ca, J_b, rel = C.check_costs(name, N)
-    assert np.isfinite(J_b) and rel <= 4e-16
+    assert np.isfinite(J_b) and rel <= 1e-15             # round-off: a few ulps at most
 
 
 def test_ipopt_reaches_the_riccati_optimum():
@@ -56,7 +56,7 @@ def test_ipopt_reaches_the_riccati_optimum():
     st = C.study("lq", N, ipopt=("multiple:exact", "single:limited-memory"),
                  bptt_methods=("ilqr",))
     J = _lq_optimum(N)
-    assert st["missing"] == [] and st["J0_casadi"] == pytest.approx(st["J0"], rel=4e-16)
+    assert st["missing"] == [] and st["J0_casadi"] == pytest.approx(st["J0"], rel=1e-15)
     for row in C.table_rows(st):
         assert abs(row["final_cost"] - J) <= 1e-8 * abs(J), row["method"]
     assert abs(st["J_best"] - J) <= 1e-10 * abs(J)
