@@ -14,6 +14,7 @@ from conftest import make_lq
 from test_ilqr import _riccati_controls
 
 N = 60
+needs_casadi = pytest.mark.skipif(not C.have_casadi(), reason="CasADi not installed (extra [compare])")
 
 
 def _lq_optimum(n):
@@ -44,15 +45,15 @@ def test_without_casadi_bptt_rows_and_missing_ipopt(monkeypatch):
     assert md.count("\n") == 2 + 6 - 1                    # header, rule, six rows
 
 
+@needs_casadi
 @pytest.mark.parametrize("name", sorted(C.PROBLEMS))
 def test_costs_agree_at_the_initial_guess(name):
-    pytest.importorskip("casadi")
     J_ca, J_b, rel = C.check_costs(name, N)
     assert np.isfinite(J_b) and rel <= 1e-15             # round-off: a few ulps at most
 
 
+@needs_casadi
 def test_ipopt_reaches_the_riccati_optimum():
-    pytest.importorskip("casadi")
     st = C.study("lq", N, ipopt=("multiple:exact", "single:limited-memory"),
                  bptt_methods=("ilqr",))
     J = _lq_optimum(N)
