@@ -1,6 +1,6 @@
 """Reproduce Sec. V.B–C: every optimisation behind Figs. 1–8 and the convergence claim.
 
-    python -m bptt.paper --out results/            # full runs (M = 400, as the paper)
+    python -m bptt.paper --out results/            # budgeted (M = 400) and converged runs
     python -m bptt.paper --out /tmp/r --iterations 60 --gd-iterations 300   # quick look
 
 Writes ``results.json`` (per figure: RMS and peak tracking error, peak beta,
@@ -9,8 +9,10 @@ wall time), ``trajectories.npz`` (the records the figures are drawn from) and
 ``fig1.png`` ... ``fig8.png``, ``convergence.png``.
 
 Setting as in the paper: t_f = 6 s, tau = 3 ms (N = 2000), first-order Adams,
-forward-difference Jacobians, Dai–Yuan CG with SuperSAB. Manoeuvre choices
-are documented in :class:`bptt.reproduce.manoeuvres.DoubleLaneChange`.
+Dai–Yuan CG with SuperSAB for the budgeted runs; exact Jacobians (the paper:
+forward differences). Every case also runs to convergence (:func:`run`); the
+best cost known per case comes from :mod:`bptt.reproduce.best`. Manoeuvre
+choices are documented in :class:`bptt.reproduce.manoeuvres.DoubleLaneChange`.
 """
 
 from __future__ import annotations
