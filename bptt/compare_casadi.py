@@ -585,12 +585,14 @@ def plot_convergence(st, axes, floor=1e-12):
 VEHICLE_BUDGET = {"ilqr": 40, "l-bfgs-b": 600, "dai-yuan": 1500}
 
 
-def vehicle_study(budget=None, rel=5e-3, best_known=None, threads=1):
+def vehicle_study(budget=None, rel=5e-3, best_known=None, fig2_base=None, threads=1):
     """bptt's methods side by side on the Fig. 1 and Fig. 2 problems (Sec. V.C).
 
     Fig. 1 (ideal driver, mu = 1) from ``u = 0``; Fig. 2 (ARS + TVD, mu = 0.6)
-    replays the front steering of the lowest-cost Fig. 1 run and tracks its
-    reached path, as :mod:`bptt.reproduce.runner` does. Every method starts from
+    replays a Fig. 1 front steering and tracks its reached path, as
+    :mod:`bptt.reproduce.runner` does: ``fig2_base = (delta_f, {"t", "X", "Y"})``
+    (e.g. the stored converged run, to which ``best_known`` refers), or by
+    default those of the lowest-cost Fig. 1 run here. Every method starts from
     ``u = 0`` and runs its ``budget`` of iterations (iLQR stops sooner when it
     converges). The best cost known is the lowest any run found (or
     ``best_known[case]`` if lower). Returns
@@ -603,7 +605,10 @@ def vehicle_study(budget=None, rel=5e-3, best_known=None, threads=1):
     out = {}
     spec = {"fig1": ("driver", 1.0, None, None)}
     for case in ("fig1", "fig2"):
-        if case == "fig2":
+        if case == "fig2" and fig2_base is not None:
+            spec["fig2"] = ("ARS+TVD", 0.6, np.ascontiguousarray(fig2_base[0][:N], float),
+                            {k: np.asarray(fig2_base[1][k], float) for k in ("t", "X", "Y")})
+        elif case == "fig2":
             base = min(out["fig1"]["runs"].values(), key=lambda r: r["final_cost"])
             rec = record(base["states"], base["u"], s.t, d.problem.params, "driver")
             spec["fig2"] = ("ARS+TVD", 0.6, rec["delta_f"][:N].copy(),
