@@ -224,6 +224,20 @@ def make_lq(tf=2.0, x0=(1.0, -0.5)):
     return examples.linear_quadratic(LQ_A, LQ_B, LQ_Q, LQ_R, LQ_S, x0=np.array(x0), tf=tf)
 
 
+# ---------------------------------------------------------------- NaN beyond u = 3
+@njit(cache=True)
+def sqrt_dynamics(x, u, t, p):
+    # rate u + sqrt(3 - u): NaN once u > 3; the optimum u = 2.75 sits 0.25 below that edge
+    out = np.empty(1)
+    out[0] = u[0] + np.sqrt(3.0 - u[0]) - 0.5 * x[0]
+    return out
+
+
+@njit(cache=True)
+def sqrt_terminal(x, p):
+    return (x[0] - 10.0) ** 2
+
+
 # ---------------------------------------------------------------- fixtures
 @pytest.fixture
 def rng():

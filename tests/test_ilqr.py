@@ -11,7 +11,7 @@ from numba import njit
 import bptt
 from bptt import examples
 from bptt.ilqr import ddp, ilqr
-from conftest import make_lq, make_nonlinear, test_control
+from conftest import make_lq, make_nonlinear, sqrt_dynamics, sqrt_terminal, test_control
 
 HIST_KEYS = {"cost", "grad_norm", "eta", "beta", "time", "accepted", "reg"}
 
@@ -200,19 +200,6 @@ def decay_no_control(x, u, t, p):
 @njit(cache=True)
 def square_terminal(x, p):
     return x[0] * x[0]
-
-
-@njit(cache=True)
-def sqrt_dynamics(x, u, t, p):
-    # rate u + sqrt(3 - u): NaN once u > 3; the optimum u = 2.75 sits 0.25 below that edge
-    out = np.empty(1)
-    out[0] = u[0] + np.sqrt(3.0 - u[0]) - 0.5 * x[0]
-    return out
-
-
-@njit(cache=True)
-def sqrt_terminal(x, p):
-    return (x[0] - 10.0) ** 2
 
 
 @pytest.mark.parametrize("solver", [ilqr, ddp])

@@ -5,23 +5,10 @@ from numba import njit
 
 import bptt
 from bptt import examples
-from conftest import make_lq, make_nonlinear, test_control
+from conftest import make_lq, make_nonlinear, sqrt_dynamics, sqrt_terminal, test_control
 
 N_LQ = 50
 HIST_KEYS = {"cost", "grad_norm", "eta", "beta", "time", "accepted"}
-
-
-@njit(cache=True)
-def sqrt_dynamics(x, u, t, p):
-    # rate u + sqrt(3 - u): NaN once u > 3; the optimum sits just below that edge
-    out = np.empty(1)
-    out[0] = u[0] + np.sqrt(3.0 - u[0]) - 0.5 * x[0]
-    return out
-
-
-@njit(cache=True)
-def sqrt_terminal(x, p):
-    return (x[0] - 10.0) ** 2
 
 
 @pytest.fixture(scope="module")
