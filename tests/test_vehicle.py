@@ -6,6 +6,7 @@ import pytest
 import bptt
 from bptt import vehicle as v
 from bptt.vehicle import layout as L
+from bptt.vehicle.checks import mirror_states, ramp_gradients
 from bptt.vehicle.sim import StepStabilityWarning
 
 G = 9.81
@@ -88,18 +89,6 @@ def test_tyre_friction_scales_with_mu():
 
 
 # ------------------------------------------------------------------ symmetry
-_LAT = [L.IV, L.IP, L.IR, L.IPHI, L.IPSI, L.IY, L.IDR, L.IDT]
-_LAT7 = [L.J_V, L.J_R, L.J_PSI, L.J_Y, L.J_DR, L.J_DT]
-
-
-def _mirror(x, lat, wheels):
-    y = x.copy()
-    y[:, lat] *= -1
-    fl, fr, rl, rr = wheels
-    y[:, [fl, fr, rl, rr]] = x[:, [fr, fl, rr, rl]]
-    return y
-
-
 @pytest.mark.parametrize("model", ["10dof", "7dof"])
 def test_mirror_symmetry(model):
     N = 1000
@@ -107,10 +96,7 @@ def test_mirror_symmetry(model):
     uc = np.column_stack([0.5 * np.sin(np.linspace(0, 9, N)), 1.5 * np.cos(np.linspace(0, 7, N))])
     a = v.simulate(df, tf=3.0, dt=0.003, actuators="ARS+TVD", controls=uc, model=model)
     b = v.simulate(-df, tf=3.0, dt=0.003, actuators="ARS+TVD", controls=-uc, model=model)
-    if model == "10dof":
-        m = _mirror(b.states, _LAT, (L.IOM_FL, L.IOM_FR, L.IOM_RL, L.IOM_RR))
-    else:
-        m = _mirror(b.states, _LAT7, (L.J_OM_FL, L.J_OM_FR, L.J_OM_RL, L.J_OM_RR))
+    m = mirror_states(b.states, model)
     scale = np.abs(a.states).max(axis=0)
     scale[scale == 0] = 1.0
     rel = np.abs(a.states - m).max(axis=0) / scale
@@ -150,12 +136,10 @@ def test_ramp_steer_limits_and_roll_gradient():
     peak6 = np.abs(r6.ay).max() / G
     assert 0.85 <= peak1 <= 1.05
     assert peak6 / peak1 == pytest.approx(0.6, rel=0.12)
-    sel = (r1.ay > 0.05 * G) & (r1.ay < 0.4 * G)
-    roll_grad = np.polyfit(r1.ay[sel] / G, np.degrees(r1.phi[sel]), 1)[0]
+    fit = ramp_gradients(r1, VP.wheelbase)
+    assert fit["peak"] == pytest.approx(peak1, rel=1e-12)
+    roll_grad, K = fit["roll"], fit["K"]
     assert 2.0 <= roll_grad <= 7.0
-    sel = (r1.ay > 0.02 * G) & (r1.ay < 0.2 * G)
-    us = np.degrees(r1.delta_f - VP.wheelbase * r1.r / r1.U)
-    K = np.polyfit(r1.ay[sel] / G, us[sel], 1)[0]
     assert 0.5 <= K <= 3.0
 
 
