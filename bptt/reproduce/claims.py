@@ -187,6 +187,6 @@ def claims(results) -> list:
             f"k={k}: {e:.2e}" for k, e in sorted(ao["lq"]["error"].items()))
         + "; parallel reactions at tau = {:.3g}: ".format(ao["parallel_reactions"]["tau"])
         + ", ".join(f"k={k}: {e:.2e}" for k, e in sorted(ao["parallel_reactions"]["error"].items()))
-        + (f"; unbounded below for k = {", ".join(map(str, unb))} (negative tail weights of eq. (15))" if unb else ""),
+        + (f"; unbounded below for k = {', '.join(map(str, unb))} (negative tail weights of eq. (15))" if unb else ""),
         verdict(mono_lq and mono_pr and not unb, mono_lq or mono_pr))
     return rows
