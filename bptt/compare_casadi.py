@@ -604,18 +604,20 @@ def vehicle_study(budget=None, rel=5e-3, best_known=None, fig2_base=None, thread
     s = Setting()
     out = {}
     spec = {"fig1": ("driver", 1.0, None, None)}
+    params = {}                                   # parameter arrays of the cases built
     for case in ("fig1", "fig2"):
         if case == "fig2" and fig2_base is not None:
             spec["fig2"] = ("ARS+TVD", 0.6, np.ascontiguousarray(fig2_base[0][:N], float),
                             {k: np.asarray(fig2_base[1][k], float) for k in ("t", "X", "Y")})
         elif case == "fig2":
             base = min(out["fig1"]["runs"].values(), key=lambda r: r["final_cost"])
-            rec = record(base["states"], base["u"], s.t, d.problem.params, "driver")
+            rec = record(base["states"], base["u"], s.t, params["fig1"], "driver")
             spec["fig2"] = ("ARS+TVD", 0.6, rec["delta_f"][:N].copy(),
                             {"t": s.t, "X": rec["X"], "Y": rec["Y"]})
         act, mu, df, ref = spec[case]
         d = build(s, act, mu, "tracking", df, ref)
         d.threads = threads
+        params[case] = d.problem.params
         u0 = np.zeros((N, 2))
         for meth in budget:                       # warm numba
             trace_bptt(d, u0, meth, max_iter=1)

@@ -7,7 +7,7 @@ import pytest
 import bptt
 from bptt.adams import (adams_bashforth_coefficients, adams_bashforth_fractions,
                         extended_jacobians, extended_state, extended_step)
-from conftest import (AB_TABLE, ODE_X0, make_nonlinear, ode_dynamics, ode_exact, ode_running,
+from conftest import (AB_TABLE, ODE_X0, ode_dynamics, ode_exact, ode_running,
                       reference_simulate, test_control)
 
 

@@ -4,8 +4,8 @@ import pytest
 from numba import njit
 
 import bptt
-from conftest import (NL_PARAMS, NL_WEIGHTS, NL_X0, make_nonlinear, nl_dynamics, nl_equality,
-                      nl_final, nl_inequality, nl_running, nl_terminal, penalised_terminal,
+from conftest import (NL_PARAMS, NL_X0, make_nonlinear, nl_dynamics, nl_equality,
+                      nl_final, nl_inequality, nl_terminal, penalised_terminal,
                       reference_cost, reference_simulate, test_control)
 
 

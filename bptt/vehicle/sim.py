@@ -90,7 +90,7 @@ def make_problem(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0,
     """
     import bptt
     vp = VehicleParams() if params is None else params
-    N = _steps(tf, dt)
+    _steps(tf, dt)                     # checks that tf / dt is a whole number of steps
     p = make_params(delta_f, tf, dt, mu, actuators, vp)
     if model == "10dof":
         f, x0 = rhs10, initial_state(U0, vp)
