@@ -238,6 +238,20 @@ def sqrt_terminal(x, p):
     return (x[0] - 10.0) ** 2
 
 
+# ---------------------------------------------------------------- no control authority
+@njit(cache=True)
+def decay_no_control(x, u, t, p):
+    # u enters with weight 0: the gradient is exactly zero everywhere
+    out = np.empty(1)
+    out[0] = -x[0] + 0.0 * u[0]
+    return out
+
+
+@njit(cache=True)
+def square_terminal(x, p):
+    return x[0] * x[0]
+
+
 # ---------------------------------------------------------------- fixtures
 @pytest.fixture
 def rng():

@@ -6,12 +6,12 @@ problems, and the adjoint gradient of Sec. III.
 """
 import numpy as np
 import pytest
-from numba import njit
 
 import bptt
 from bptt import examples
 from bptt.ilqr import ddp, ilqr
-from conftest import make_lq, make_nonlinear, sqrt_dynamics, sqrt_terminal, test_control
+from conftest import (decay_no_control, make_lq, make_nonlinear, sqrt_dynamics, sqrt_terminal,
+                      square_terminal, test_control)
 
 HIST_KEYS = {"cost", "grad_norm", "eta", "beta", "time", "accepted", "reg"}
 
@@ -190,18 +190,6 @@ def test_minimize_routes_to_ilqr(chain):
 
 
 # ---------------------------------------------------------------- edge cases
-@njit(cache=True)
-def decay_no_control(x, u, t, p):
-    out = np.empty(1)
-    out[0] = -x[0] + 0.0 * u[0]
-    return out
-
-
-@njit(cache=True)
-def square_terminal(x, p):
-    return x[0] * x[0]
-
-
 @pytest.mark.parametrize("solver", [ilqr, ddp])
 def test_zero_gradient_returns_u0(solver):
     d = bptt.discretize(bptt.Problem(decay_no_control, [1.0], 1.0, 1,

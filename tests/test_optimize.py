@@ -1,11 +1,11 @@
 """Optimisers of Sec. IV against known optima, and their bookkeeping."""
 import numpy as np
 import pytest
-from numba import njit
 
 import bptt
 from bptt import examples
-from conftest import make_lq, make_nonlinear, sqrt_dynamics, sqrt_terminal, test_control
+from conftest import (decay_no_control, make_lq, make_nonlinear, sqrt_dynamics, sqrt_terminal,
+                      square_terminal, test_control)
 
 N_LQ = 50
 HIST_KEYS = {"cost", "grad_norm", "eta", "beta", "time", "accepted"}
@@ -300,18 +300,6 @@ def test_bad_disc_and_u0(lq_disc):
     u[3] = np.nan
     with pytest.raises(ValueError, match="u must be finite"):
         bptt.minimize(lq_disc, u)
-
-
-@njit(cache=True)
-def decay_no_control(x, u, t, p):
-    out = np.empty(1)
-    out[0] = -x[0] + 0.0 * u[0]
-    return out
-
-
-@njit(cache=True)
-def square_terminal(x, p):
-    return x[0] * x[0]
 
 
 @pytest.mark.parametrize("method", ["dai-yuan", "fletcher-reeves", "polak-ribiere",
