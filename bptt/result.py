@@ -94,10 +94,14 @@ class Record:
     def __init__(self, w, J, gn):
         self.rows, self.t0 = [], time.perf_counter()
         self.best_w, self.best_J, self.g0 = w.copy(), J, gn
+        self._running_best = []     # best accepted cost so far, one entry per accepted row
         self.add(J, gn, np.nan, np.nan, True)
 
     def add(self, J, gn, eta, beta, accepted):
         self.rows.append((J, gn, eta, beta, time.perf_counter() - self.t0, accepted))
+        if accepted:
+            prev = self._running_best[-1] if self._running_best else np.inf
+            self._running_best.append(min(prev, J))
 
     def take(self, w, J):
         if J < self.best_J:
@@ -105,8 +109,8 @@ class Record:
 
     def best_before(self, window):
         """Best accepted cost up to ``window`` accepted iterations ago."""
-        costs = [r[0] for r in self.rows if r[5]]
-        return min(costs[:len(costs) - window]) if len(costs) > window else np.inf
+        n = len(self._running_best)
+        return self._running_best[n - window - 1] if n > window else np.inf
 
     def as_dict(self):
         cols = list(zip(*self.rows))
