@@ -295,10 +295,18 @@ class Discretization:
         """Basic augmented Jacobians at every ``(x(i), u(i))``, eq. (36), evaluated in
         parallel as in the gradient (bitwise the same).
 
-        Returns ``X`` (N, n+1, n+1) and ``U`` (N, n+1, m) of the augmented
-        slope ``f = [phi; F]``; the last column of ``X`` (cost state) is zero.
+        ``u`` is a control array, or a :class:`Trajectory` of this discretisation
+        whose forward pass is then reused. Returns ``X`` (N, n+1, n+1) and ``U``
+        (N, n+1, m) of the augmented slope ``f = [phi; F]``; the last column of
+        ``X`` (cost state) is zero.
         """
-        tr = self.trajectory(u)
+        if isinstance(u, Trajectory):
+            if u.x.shape != (self.N + 1, self.n_x) or u.u.shape != (self.N, self.n_u):
+                raise ValueError(f"u: a Trajectory of another grid (states {u.x.shape}, "
+                                 f"controls {u.u.shape}); this one has N = {self.N}")
+            tr = u
+        else:
+            tr = self.trajectory(u)
         B = np.empty((self.N, self.n_x + self.n_u, self.n_x + 1))
         status = np.zeros(self.N, dtype=np.int64)
         with self._parallel() as workers:

@@ -192,7 +192,7 @@ class _Model:
         phi, F0, g, h, Phi0, b, _ = self.fns
         wg, wh, wb = self.w
         try:
-            XJ, UJ = self.disc.jacobians(tr.u)       # eq. (36), bitwise the adjoint's
+            XJ, UJ = self.disc.jacobians(tr)         # eq. (36), bitwise the adjoint's
         except NonFiniteError:
             return False
         if IK.stage_hessians(F0, g, h, wg, wh, self.p, self.has_F0, self.tau, tr.x, tr.u, XJ,
