@@ -9,18 +9,19 @@ from __future__ import annotations
 import numpy as np
 
 from .discrete import NonFiniteError
-from .result import Objective, Record, make_result, progress_bar
+from .result import Objective, Record, make_result, progress_bar, stall_message
 
 __all__ = ["lbfgsb"]
 
 
-def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, callback=None,
-           progress: bool = False, maxcor: int = 20):
+def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, ftol: float = 0.0,
+           window: int = 50, callback=None, progress: bool = False, maxcor: int = 20):
     """Minimise ``disc.cost`` with ``scipy.optimize.minimize(method="L-BFGS-B")``.
 
     ``gtol`` is relative, as in :func:`bptt.minimize` (``|g| <= gtol |g0|``,
-    mapped onto scipy's max-norm test); scipy's ``ftol`` is off, so the run
-    ends at ``max_iter``, at ``gtol``, or when the line search fails.
+    mapped onto scipy's max-norm test), and ``ftol``/``window`` is the same
+    stalled-best-cost test as there; scipy's own ``ftol`` is off, so the run
+    ends at ``max_iter``, at one of these tests, or when the line search fails.
     """
     from scipy.optimize import minimize as sp_minimize
 
@@ -39,7 +40,7 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, callback=None,
         return Jv, gv
 
     bar = progress_bar(progress, max_iter, "l-bfgs-b")
-    state = {"it": 0, "stopped": False}
+    state = {"it": 0, "stopped": False, "stalled": False}
 
     def cb(wk):
         state["it"] += 1
@@ -52,6 +53,9 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, callback=None,
         gn = float(np.linalg.norm(gv))
         rec.add(Jv, gn, np.nan, np.nan, True)
         bar.update(1)
+        if ftol > 0 and rec.stalled(ftol, window):
+            state["stalled"] = True
+            raise StopIteration
         if callback is not None and callback(state["it"], wk.reshape(obj.shape), Jv, gn):
             state["stopped"] = True
             raise StopIteration
@@ -62,7 +66,10 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, callback=None,
     res = sp_minimize(fun, w, jac=True, method="L-BFGS-B", callback=cb, options=opts)
     bar.close()
     rec.best_w, rec.best_J = res.x.copy(), disc.cost(res.x.reshape(obj.shape))
-    if state["stopped"]:
+    message = str(res.message)
+    if state["stalled"]:
+        status, message = "converged", stall_message(ftol, window, int(res.nit))
+    elif state["stopped"]:
         status = "callback"
     elif res.success:
         status = "converged"
@@ -70,5 +77,4 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, callback=None,
         status = "max_iter"
     else:
         status = "no_progress"
-    return make_result(disc, rec, status, str(res.message), int(res.nit), obj.n_eval,
-                       "l-bfgs-b")
+    return make_result(disc, rec, status, message, int(res.nit), obj.n_eval, "l-bfgs-b")

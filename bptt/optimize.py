@@ -14,7 +14,7 @@ import numpy as np
 
 from .directions import DIRECTIONS, direction_rule
 from .discrete import Discretization, NonFiniteError
-from .result import Objective, OptimizeResult, Record, make_result, progress_bar
+from .result import Objective, OptimizeResult, Record, make_result, progress_bar, stall_message
 from .steps import initial_rate, step_rule
 
 __all__ = ["minimize", "METHODS"]
@@ -28,11 +28,8 @@ def _converged(rec, it, gn, gtol, ftol, window):
         return f"converged: the gradient is exactly zero after {it} iterations"
     if gtol > 0 and gn <= gtol * rec.g0:
         return f"converged: |g| <= {gtol:g} |g0| after {it} iterations"
-    if ftol > 0:
-        old = rec.best_before(window)
-        if np.isfinite(old) and old - rec.best_J <= ftol * abs(rec.best_J):
-            return (f"converged: the best cost fell by <= {ftol:g} (relative) over the last "
-                    f"{window} iterations, after {it} iterations")
+    if ftol > 0 and rec.stalled(ftol, window):
+        return stall_message(ftol, window, it)
     return None
 
 
@@ -88,7 +85,8 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
         Stop when ``|g| <= gtol |g0|``.
     ftol, window : float, int
         Stop when the best cost fell by at most ``ftol |J_best|`` over the last
-        ``window`` accepted iterations (0: off, the paper runs a fixed M).
+        ``window`` accepted iterations (0: off, the paper runs a fixed M); also
+        for ``"l-bfgs-b"``.
     callback : callable(iteration, u, cost, grad_norm) -> bool, optional
         Called after every accepted step; return True to stop.
     progress : bool
@@ -102,7 +100,8 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
     """
     _check(disc, method, max_iter, eta0, ftol, window)
     if method in ("l-bfgs-b", "ilqr", "ddp"):
-        return _beyond_the_paper(method, disc, u0, max_iter, gtol, callback, progress, options)
+        return _beyond_the_paper(method, disc, u0, max_iter, gtol, ftol, window, callback,
+                                 progress, options)
     if options:
         raise TypeError(f"unexpected keyword arguments for method {method!r}: {sorted(options)}")
     direction = direction_rule(method, beta_max, beta)
@@ -153,11 +152,12 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
     return make_result(disc, rec, status, message, it, obj.n_eval, method, rule.eta0)
 
 
-def _beyond_the_paper(method, disc, u0, max_iter, gtol, callback, progress, options):
+def _beyond_the_paper(method, disc, u0, max_iter, gtol, ftol, window, callback, progress,
+                      options):
     if method == "l-bfgs-b":
         from .lbfgsb import lbfgsb
-        return lbfgsb(disc, u0, max_iter=max_iter, gtol=gtol, callback=callback,
-                      progress=progress, **options)
+        return lbfgsb(disc, u0, max_iter=max_iter, gtol=gtol, ftol=ftol, window=window,
+                      callback=callback, progress=progress, **options)
     from . import ilqr
     solver = ilqr.ilqr if method == "ilqr" else ilqr.ddp
     return solver(disc, u0, max_iter=max_iter, callback=callback, progress=progress, gtol=gtol,

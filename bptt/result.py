@@ -15,7 +15,8 @@ import numpy as np
 
 from .discrete import Discretization, NonFiniteError
 
-__all__ = ["OptimizeResult", "STATUSES", "Objective", "Record", "make_result", "progress_bar"]
+__all__ = ["OptimizeResult", "STATUSES", "Objective", "Record", "make_result", "stall_message",
+           "progress_bar"]
 
 #: how a run ended; ``success`` is True for the first three
 STATUSES = ("converged", "max_iter", "callback", "diverged", "no_progress")
@@ -107,15 +108,22 @@ class Record:
         if J < self.best_J:
             self.best_w, self.best_J = w.copy(), J
 
-    def best_before(self, window):
-        """Best accepted cost up to ``window`` accepted iterations ago."""
-        n = len(self._running_best)
-        return self._running_best[n - window - 1] if n > window else np.inf
+    def stalled(self, ftol, window) -> bool:
+        """True when the best accepted cost fell by at most ``ftol |J_best|`` over the
+        last ``window`` accepted iterations (the ``ftol``/``window`` test)."""
+        rb = self._running_best
+        n = len(rb)
+        return n > window and rb[n - window - 1] - rb[-1] <= ftol * abs(rb[-1])
 
     def as_dict(self):
         cols = list(zip(*self.rows))
         return {k: np.array(c, dtype=bool if k == "accepted" else float)
                 for k, c in zip(self.keys, cols)}
+
+
+def stall_message(ftol, window, it):
+    return (f"converged: the best cost fell by <= {ftol:g} (relative) over the last "
+            f"{window} iterations, after {it} iterations")
 
 
 def make_result(disc, rec, status, message, it, n_eval, method, eta0=float("nan")):

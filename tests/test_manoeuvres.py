@@ -242,11 +242,15 @@ def test_steer_signals_give_the_car_its_lagged_command():
     assert np.array_equal(uc[:, 1], u[:, 1]) and np.all(u == 1.0)
 
 
-def test_window_test_and_last_drop():
-    from bptt.reproduce.runner import last_drop, window_test
+def test_stalled_window_and_last_drop():
+    from bptt.reproduce.runner import last_drop
+    from bptt.result import Record
     costs = [10.0, 5.0, 4.0, 3.99, 3.985, 3.984]
-    stop = window_test(ftol=0.01, window=2)
-    said = [stop(i, None, J, 1.0) for i, J in enumerate(costs)]
+    rec = Record(np.zeros(1), costs[0], 1.0)
+    said = [rec.stalled(0.01, 2)]
+    for J in costs[1:]:
+        rec.add(J, 1.0, np.nan, np.nan, True)
+        said.append(rec.stalled(0.01, 2))
     # best 4.0 -> 3.985 over two steps is 0.38 % <= 1 %: first True at index 4
     assert said == [False, False, False, False, True, True]
     assert last_drop([4.0, 2.0, 2.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.9], frac=0.2) == \

@@ -153,6 +153,17 @@ def test_status_converged_by_ftol_window(lq_disc):
     assert np.min(J[:-20]) - r.cost <= 1e-12 * abs(r.cost)
 
 
+def test_lbfgsb_stops_by_ftol_window(lq_disc):
+    u0 = np.zeros((50, 1))
+    r = bptt.minimize(lq_disc, u0, method="l-bfgs-b", max_iter=500, ftol=1e-3, window=3)
+    assert r.status == "converged" and r.success and "over the last 3" in r.message
+    J = np.minimum.accumulate(r.history["cost"])
+    assert J[-4] - J[-1] <= 1e-3 * abs(J[-1])                # the test holds at the stop ...
+    assert not np.any(J[:-4] - J[3:-1] <= 1e-3 * np.abs(J[3:-1]))   # ... and at no earlier row
+    full = bptt.minimize(lq_disc, u0, method="l-bfgs-b", max_iter=r.n_iter)
+    np.testing.assert_array_equal(full.history["cost"], r.history["cost"])   # same path
+
+
 def test_status_converged_when_started_at_the_optimum(lq_disc):
     opt = bptt.minimize(lq_disc, np.zeros((50, 1)), method="l-bfgs-b", max_iter=500, gtol=1e-13)
     r = bptt.minimize(lq_disc, opt.u, max_iter=100)

@@ -30,7 +30,7 @@ from ..optimize import minimize
 from .cases import CASES, N, TAU, TF, Setting, build, passive, record
 from .claims import convergence_summary, corridor_metrics, metrics
 
-__all__ = ["run_case", "run", "load", "window_test", "last_drop", "add_best_known", "adams_order_accuracy", "lq_benchmark", "main"]
+__all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "adams_order_accuracy", "lq_benchmark", "main"]
 
 
 def _finite_check(rec, name):
@@ -57,18 +57,6 @@ def run_case(setting: Setting, actuators, mu, task, delta_f=None, ref=None, u0=N
 
 def _strip(rec):
     return {k: v for k, v in rec.items() if k != "actuators"}
-
-
-def window_test(ftol, window):
-    """Callback for :func:`bptt.minimize`: True when the best cost fell by at most
-    ``ftol |J_best|`` over the last ``window`` iterations — the ``ftol``/``window``
-    test of ``minimize``, for methods that take only ``gtol`` (L-BFGS-B, iLQR)."""
-    best = []
-
-    def stop(it, u, J, gn):
-        best.append(min(J, best[-1]) if best else J)
-        return len(best) > window and best[-1 - window] - best[-1] <= ftol * abs(best[-1])
-    return stop
 
 
 def last_drop(cost, frac=0.1):
@@ -151,7 +139,7 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
        ``results["budget"]``, records ``budget_<case>``; claim 6 is judged here.
     2. **Converged** (beyond the paper): ``M`` Dai–Yuan iterations from ``u = 0``,
        then L-BFGS-B with the same gradient until the best cost falls by at most
-       ``ftol`` (relative) over ``window`` iterations (:func:`window_test`).
+       ``ftol`` (relative) over ``window`` iterations (``minimize``'s ``ftol``/``window``).
        Figs. 1 and 6 continue their budgeted runs (same problems); Figs. 2–5
        and 7 take the converged Fig. 1's steering and path, so they are other
        problems than the budget's and get their own Dai–Yuan start. Stored under ``results["cases"]``; claims 1–5 are
@@ -196,12 +184,8 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
                                                progress=progress)
         t_dy = results["budget"][name]["wall_time_s"] if same else time.perf_counter() - t0
         t0 = time.perf_counter()
-        res = minimize(disc, b.u, method="l-bfgs-b", max_iter=max_converge,
-                       callback=window_test(ftol, window), progress=progress)
-        if res.status == "callback":
-            res.status = "converged"
-            res.message = (f"converged: the best cost fell by <= {ftol:g} (relative) over the "
-                           f"last {window} iterations, after {res.n_iter} L-BFGS-B iterations")
+        res = minimize(disc, b.u, method="l-bfgs-b", max_iter=max_converge, ftol=ftol,
+                       window=window, progress=progress)
         wall = time.perf_counter() - t0 + t_dy
         hist = np.concatenate([b.history["cost"], res.history["cost"][1:]])
         return res, wall, hist
