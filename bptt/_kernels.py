@@ -173,12 +173,13 @@ def _rk4_stages(phi, F0, g, h, wg, wh, x, u, t, tau, p, f1, fc1, Z, K, Kc):
         Kc[s] = _slope(phi, F0, g, h, wg, wh, Z[s], u, t + c, p, K[s])
 
 
-@njit(int64(*_FNS, VEC, VEC, VEC, VEC, MAT, float64, VEC, MAT, VEC, MAT, VEC), cache=True)
-def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, Xs, C, Fs, Fc):
+@njit(int64(*_FNS, VEC, VEC, VEC, VEC, MAT, float64, VEC, VEC, MAT, VEC, MAT, VEC), cache=True)
+def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, q, Xs, C, Fs, Fc):
     """Forward pass: RK4 for steps ``0..k-2``, Adams–Bashforth eq. (15) after.
 
     Fills states ``Xs``, cost state ``C`` (eq. (11)) and slopes ``Fs, Fc``
-    (eq. (16)). Returns -1 on success, the first step whose slope or next
+    (eq. (16)). With cost weights ``q`` (length N; empty: eq. (15) for the cost
+    state too) ``C`` is instead the running sum ``tau sum_{l<i} q(l) Fc(l)``. Returns -1 on success, the first step whose slope or next
     state is not finite, or ``failed_at(i)`` if step ``i`` raised (the
     caller raises).
     """
@@ -190,6 +191,7 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, Xs, C, Fs, Fc):
     Kc = np.empty(4)
     p = p.copy()
     uw = np.empty(U.shape[1])
+    quad = q.size > 0
     Xs[0] = x0
     C[0] = 0.0
     for i in range(N):
@@ -210,17 +212,23 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, Xs, C, Fs, Fc):
             w = tau / 6.0
             for r in range(n):
                 Xs[i + 1, r] = Xs[i, r] + w * (K[0, r] + 2.0 * K[1, r] + 2.0 * K[2, r] + K[3, r])
-            C[i + 1] = C[i] + w * (Kc[0] + 2.0 * Kc[1] + 2.0 * Kc[2] + Kc[3])
+            if quad:
+                C[i + 1] = C[i] + tau * q[i] * Fc[i]
+            else:
+                C[i + 1] = C[i] + w * (Kc[0] + 2.0 * Kc[1] + 2.0 * Kc[2] + Kc[3])
         else:
             for r in range(n):
                 acc = 0.0
                 for j in range(k):
                     acc += a[j] * Fs[i - j, r]
                 Xs[i + 1, r] = Xs[i, r] + tau * acc
-            acc = 0.0
-            for j in range(k):
-                acc += a[j] * Fc[i - j]
-            C[i + 1] = C[i] + tau * acc
+            if quad:
+                C[i + 1] = C[i] + tau * q[i] * Fc[i]
+            else:
+                acc = 0.0
+                for j in range(k):
+                    acc += a[j] * Fc[i - j]
+                C[i + 1] = C[i] + tau * acc
         if not (_all_finite(Xs[i + 1]) and np.isfinite(C[i + 1])):
             return i
     return -1
@@ -442,9 +450,9 @@ def _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd,
 
 
 @njit(int64(*_FNS, *_TERM, *_DERIVS, VEC, VEC, VEC, VEC, int64, int64, int64, MAT, float64,
-            VEC, MAT, MAT, VEC, MAT, MAT, int64, int64), cache=True)
+            VEC, VEC, MAT, MAT, VEC, MAT, MAT, int64, int64), cache=True)
 def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exact, fd, U, tau,
-            a, Xs, Fs, Fc, Lam, G, workers, chunk):
+            a, q, Xs, Fs, Fc, Lam, G, workers, chunk):
     """Exact gradient of the discrete cost by a backward (adjoint) sweep, Sec. III.
 
     The row vector ``lam^T(i) = J_x~^T(N) D(i)`` of the paper's recursion
@@ -453,7 +461,8 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
     ``tau a_{i-l+1}`` (eq. (15)), so its adjoint is
     ``mu(l) = tau sum_i a_{i-l+1} lam(i+1)``; the cost state's adjoint is 1
     throughout. Start-up steps are differentiated through all four RK4
-    stages. The basic Jacobians at ``x(l)`` are evaluated first, on
+    stages. With cost weights ``q`` (see :func:`forward`) the cost adjoint of
+    ``Fc(l)`` is ``tau q(l)`` and the RK4 stages carry no cost. The basic Jacobians at ``x(l)`` are evaluated first, on
     ``workers`` threads, for chunks of at most ``chunk`` steps; the stage
     points of the start-up steps are differentiated in the sweep. Writes ``G``
     (N x m) and the state adjoints ``Lam`` (N+1 x n); returns -1, the step at
@@ -487,6 +496,8 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
     kb = np.empty((4, n))   # stage-slope adjoints (physical part)
     kbc = np.empty(4)       # stage-slope adjoints (cost part)
     zb = np.empty(n)
+    quad = q.size > 0
+    wc = 0.0 if quad else 1.0   # weight of the RK4 stage costs
     w6, w3 = tau / 6.0, tau / 3.0
     l1 = N
     while l1 > 0:
@@ -507,6 +518,8 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
                 for r in range(n):
                     mu[r] += c * Lam[i + 1, r]
                 muc += c
+            if quad:
+                muc = tau * q[l]
             gx[:] = 0.0
             gu[:] = 0.0
             Bl = B[l - l0]
@@ -524,7 +537,7 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
                                 Kc)
                     for r in range(n):
                         kb[3, r] = w6 * lamn[r]
-                    kbc[3] = w6
+                    kbc[3] = wc * w6
                     for s in range(3, 0, -1):
                         ts = t + (0.5 * tau if s < 3 else tau)
                         zb[:] = 0.0
@@ -538,7 +551,7 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
                         wl = w3 if s > 1 else w6
                         for r in range(n):
                             kb[s - 1, r] = wl * lamn[r] + cs * zb[r]
-                        kbc[s - 1] = wl
+                        kbc[s - 1] = wc * wl
                 except Exception:  # the caller replays step l (only real calls in the block)
                     return failed_at(l)
                 # stage 1 sits at x(l): merge it with the Adams-history adjoint mu(l)

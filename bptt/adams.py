@@ -140,3 +140,96 @@ def tail_weights(k: int) -> tuple[Fraction, ...]:
     """
     a = adams_bashforth_fractions(k)
     return tuple(sum(a[:q], Fraction(0)) for q in range(1, k + 1))
+
+
+# -- a non-negative quadrature for the cost state (beyond the paper) ----------------------
+
+def _bernoulli(n: int) -> Fraction:
+    """Bernoulli number ``B_n`` with ``B_1 = -1/2``."""
+    B = [Fraction(1)]
+    for m in range(1, n + 1):
+        acc, binom = Fraction(0), 1
+        for j in range(m):
+            acc += binom * B[j]
+            binom = binom * (m + 1 - j) // (j + 1)
+        B.append(-acc / (m + 1))
+    return B[n]
+
+
+def _solve(M: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
+    """Exact Gaussian elimination for a small non-singular system."""
+    n = len(b)
+    A = [row[:] + [b[i]] for i, row in enumerate(M)]
+    for c in range(n):
+        piv = next(r for r in range(c, n) if A[r][c] != 0)
+        A[c], A[piv] = A[piv], A[c]
+        for r in range(n):
+            if r != c and A[r][c] != 0:
+                f = A[r][c] / A[c][c]
+                A[r] = [x - f * y for x, y in zip(A[r], A[c])]
+    return [A[i][n] / A[i][i] for i in range(n)]
+
+
+def _end_correction(k: int, nodes: list[int], rhs) -> list[Fraction]:
+    """Minimum-norm corrections ``c`` with ``sum_j c_j s_j^q = rhs(q)``, ``q = 0..k-1``."""
+    A = [[Fraction(s) ** q for s in nodes] for q in range(k)]
+    AAt = [[sum(x * y for x, y in zip(A[i], A[j])) for j in range(k)] for i in range(k)]
+    y = _solve(AAt, [rhs(q) for q in range(k)])
+    return [sum(A[q][j] * y[q] for q in range(k)) for j in range(len(nodes))]
+
+
+@lru_cache(maxsize=None)
+def gregory_fractions(k: int) -> tuple[tuple[Fraction, ...], tuple[Fraction, ...]]:
+    """End weights ``(left, right)`` of the non-negative cost quadrature of order ``k``.
+
+    The rule integrates over ``[0, N tau]`` from the samples ``F(0..N-1)``
+    (there is no control, hence no ``F``, at ``t_N``): weight 1 inside,
+    ``left[j]`` at sample ``j`` and ``right[i]`` at sample ``N-1-i``. It is
+    Gregory's construction with an open right end: by Euler–Maclaurin,
+    ``int_0^N F = sum_{j<N} F(j) + sum_r B_r/r! (F^(r-1)(0) - F^(r-1)(N))``,
+    and each end term up to ``r = k`` is replaced by differences of the
+    samples there, i.e. corrections ``c`` with ``sum_j c_j j^q = B_{q+1}/(q+1)``
+    (left) and ``sum_i c_i (-1-i)^q = -B_{q+1}/(q+1)`` (right), ``q < k``. The
+    minimal stencil (``k`` samples) is the classical one, and its open end
+    carries negative weights for ``k >= 3`` (at ``k = 3`` they are exactly
+    :func:`tail_weights` of ``k = 4``); here the stencil is widened to the
+    smallest ``m`` on which the minimum-norm corrections leave every weight
+    ``>= 0`` (m = 2, 4, 6, 8, 11 for k = 2..6). ``k = 1`` is the rectangle rule
+    (all weights 1, the Euler weights of eq. (15)).
+
+    >>> [str(w) for w in gregory_fractions(2)[0]]
+    ['5/12', '13/12']
+    """
+    k = check_order(k)
+    if k == 1:
+        return (Fraction(1),), (Fraction(1),)
+    m = k
+    while True:
+        left = _end_correction(k, list(range(m)), lambda q: _bernoulli(q + 1) / (q + 1))
+        right = _end_correction(k, [-1 - i for i in range(m)],
+                                lambda q: -_bernoulli(q + 1) / (q + 1))
+        wl = tuple(1 + c for c in left)
+        wr = tuple(1 + c for c in right)
+        if min(wl) >= 0 and min(wr) >= 0:
+            return wl, wr
+        m += 1
+
+
+def cost_weights(k: int, N: int) -> np.ndarray:
+    """Weights ``w(0..N-1)`` (units of tau) of the cost quadrature :func:`gregory_fractions`.
+
+    The running cost is then ``tau * sum_l w(l) F(l)`` instead of the cost
+    state of eq. (11) integrated by eq. (15); exact for polynomials of degree
+    ``< k`` in ``t``, every weight ``>= 0``. Raises ``ValueError`` when ``N`` is
+    too short for the two end stencils.
+    """
+    left, right = gregory_fractions(k)
+    m = len(left)
+    if k > 1 and N < 2 * m:
+        raise ValueError(f"N must be >= {2 * m} for the order-{k} cost quadrature "
+                         f"(two end stencils of {m} samples), got N = {N}")
+    w = np.ones(N)
+    if k > 1:
+        w[:m] = [float(x) for x in left]
+        w[N - m:] = [float(x) for x in reversed(right)]
+    return w

@@ -10,12 +10,13 @@ import numpy as np
 
 from . import _checks
 from . import _kernels as K
-from .adams import check_order, adams_bashforth_coefficients
+from .adams import adams_bashforth_coefficients, check_order, cost_weights
 from .problem import Problem
 
 __all__ = ["Discretization", "Trajectory", "discretize", "NonFiniteError"]
 
 _JACOBIANS = {"forward": K.FORWARD, "central": K.CENTRAL, "analytic": K.ANALYTIC}
+COST_RULES = ("adams", "gregory")
 
 
 class NonFiniteError(FloatingPointError):
@@ -30,7 +31,8 @@ class Trajectory:
     ----------
     u : (N, n_u)     the controls that produced it
     x : (N+1, n_x)   states ``x(0..N)``
-    c : (N+1,)       cost state ``x_{n+1}`` of eq. (11)
+    c : (N+1,)       cost state ``x_{n+1}`` of eq. (11) (``cost_rule="gregory"``:
+                     the running sums ``tau sum_{l<i} w(l) F(l)``)
     f : (N+1, n_x)   slopes ``phi(x(i), u(i), t_i)``; row ``N`` is unused (zero)
     fc : (N+1,)      penalised running cost ``F(x(i), u(i), t_i)`` of eq. (8)
     cost : float     ``J = Phi(x(N)) + x_{n+1}(N)``, eqs. (12), (19)
@@ -47,7 +49,7 @@ class Trajectory:
 
 
 def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forward",
-               threads=None):
+               threads=None, cost_rule: str = "adams"):
     """Discretise ``problem`` on ``N`` equal steps ``tau = tf / N``.
 
     Parameters
@@ -72,8 +74,17 @@ def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forwar
         or ``numba.set_num_threads`` say otherwise). Results are bitwise the
         same for every thread count. (With numba's OpenMP layer, idle threads
         sleep between gradients: ``OMP_WAIT_POLICY=PASSIVE`` unless already set.)
+    cost_rule : {"adams", "gregory"}
+        How the running cost is integrated. ``"adams"`` (the paper): as the
+        state ``x_{n+1}`` of eq. (11), by the same RK4 start-up and eq. (15)
+        as the plant; for ``order >= 4`` some of its weights are negative
+        (:func:`bptt.adams.tail_weights`) and the discrete problem can be
+        unbounded below. ``"gregory"`` (beyond the paper):
+        ``tau * sum_l w(l) F(l)`` with the non-negative weights of order
+        ``order`` of :func:`bptt.adams.cost_weights`, the plant still by eq. (15).
+        Identical for ``order = 1``.
     """
-    return Discretization(problem, N, order, jacobian, threads)
+    return Discretization(problem, N, order, jacobian, threads, cost_rule)
 
 
 class Discretization:
@@ -86,7 +97,7 @@ class Discretization:
     """
 
     def __init__(self, problem: Problem, N: int, order: int = 1, jacobian: str = "forward",
-                 threads=None):
+                 threads=None, cost_rule: str = "adams"):
         if not isinstance(problem, Problem):
             raise TypeError(f"problem must be a bptt.Problem, got {type(problem).__name__}")
         self.order = check_order(order)
@@ -98,8 +109,14 @@ class Discretization:
             raise ValueError(f"jacobian must be one of {sorted(_JACOBIANS)}, got {jacobian!r}")
         if jacobian == "analytic" and problem.dynamics_jacobian is None:
             raise ValueError('jacobian="analytic" needs Problem(dynamics_jacobian=...)')
+        if cost_rule not in COST_RULES:
+            raise ValueError(f"cost_rule must be one of {COST_RULES}, got {cost_rule!r}")
         self.problem = problem
         self.N = int(N)
+        self.cost_rule = cost_rule
+        #: weights w(l) of the running cost (units of tau); empty: eq. (15) (cost_rule "adams")
+        self.cost_weights = (cost_weights(self.order, self.N) if cost_rule == "gregory"
+                             else np.empty(0))
         self.jacobian = jacobian
         self._mode = _JACOBIANS[jacobian]
         self.threads = threads
@@ -152,7 +169,7 @@ class Discretization:
         f, fc = np.zeros((N + 1, n)), np.zeros(N + 1)
         pr = self.problem
         status = K.forward(*self._args(), pr.params, pr.x0, u, self.tau, self.coefficients,
-                           x, c, f, fc)
+                           self.cost_weights, x, c, f, fc)
         if status >= 0:
             raise NonFiniteError(
                 f"the state or its derivative became non-finite at step {status} "
@@ -221,7 +238,8 @@ class Discretization:
         with self._parallel() as workers:
             status = K.adjoint(phi, F0, g, h, Phi0, b, jac, *self._derivs, pr.inequality_weight,
                                pr.equality_weight, pr.final_weight, pr.params, self._mode,
-                               *self._parts, tr.u, self.tau, self.coefficients, tr.x, tr.f,
+                               *self._parts, tr.u, self.tau, self.coefficients, self.cost_weights,
+                               tr.x, tr.f,
                                tr.fc, lam, G, workers, self._chunk)
         if status >= 0:
             raise NonFiniteError(f"the adjoint became non-finite at step {status} "
@@ -344,8 +362,9 @@ class Discretization:
 
     def __repr__(self):
         threads = "" if self.threads is None else f", threads={self.threads}"
+        rule = "" if self.cost_rule == "adams" else f", cost_rule={self.cost_rule!r}"
         return (f"Discretization(N={self.N}, order={self.order}, tau={self.tau:.4g}, "
-                f"jacobian={self.jacobian!r}{threads}, {self.problem!r})")
+                f"jacobian={self.jacobian!r}{threads}{rule}, {self.problem!r})")
 
 
 def _check_threads(threads):

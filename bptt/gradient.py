@@ -44,6 +44,10 @@ def _rk4_step_jacobians(disc, tr, l):
 
 def paper_gradient(disc, u) -> np.ndarray:
     """``dJ/du(i)`` by eqs. (28)–(32) with the extended Jacobians (33)–(35)."""
+    if disc.cost_rule != "adams":
+        raise ValueError('the recursion (28)-(32) integrates the cost state by eq. (15); this '
+                         f'discretisation has cost_rule={disc.cost_rule!r}: use '
+                         'gradient(u, method="adjoint")')
     tr = disc.trajectory(u)
     N, n, m, k, tau = disc.N, disc.n_x, disc.n_u, disc.order, disc.tau
     a = disc.coefficients
