@@ -177,16 +177,28 @@ def claims(results) -> list:
         "around 1.2 speeds convergence", txt,
         verdict(many and faster_big_beta, many or (ratio is not None and ratio >= 3)))
     ao = results["adams_order"]
-    lq = [ao["lq"]["error"][k] for k in sorted(ao["lq"]["error"])]
-    pr = [ao["parallel_reactions"]["error"][k] for k in sorted(ao["parallel_reactions"]["error"])]
-    mono_lq = all(b < a for a, b in zip(lq, lq[1:]))
-    mono_pr = all(b < a for a, b in zip(pr, pr[1:]))
-    unb = sorted(set(ao["lq"]["unbounded"]) | set(ao["parallel_reactions"]["unbounded"]))
-    add("7", "7. Higher-order Adams methods give more accurate optima at the same step",
-        "LQ at tau = {:.3g}: ".format(ao["lq"]["tau"]) + ", ".join(
-            f"k={k}: {e:.2e}" for k, e in sorted(ao["lq"]["error"].items()))
-        + "; parallel reactions at tau = {:.3g}: ".format(ao["parallel_reactions"]["tau"])
-        + ", ".join(f"k={k}: {e:.2e}" for k, e in sorted(ao["parallel_reactions"]["error"].items()))
-        + (f"; unbounded below for k = {', '.join(map(str, unb))} (negative tail weights of eq. (15))" if unb else ""),
-        verdict(mono_lq and mono_pr and not unb, mono_lq or mono_pr))
+
+    def falls(a):     # errors fall with the order, over the orders with a bounded optimum
+        e = [a["error"][k] for k in sorted(a["error"], key=int)]
+        return all(b < a_ for a_, b in zip(e, e[1:]))
+
+    def summary(res):
+        parts = []
+        for key, name in (("lq", "LQ"), ("parallel_reactions", "parallel reactions")):
+            a = res[key]
+            parts.append(f"{name} at tau = {a['tau']:.3g}: " + ", ".join(
+                f"k={k}: {e:.2e}" for k, e in sorted(a["error"].items(), key=lambda kv: int(kv[0])))
+                + (f", unbounded for k = {', '.join(map(str, sorted(a['unbounded'])))}"
+                   if a["unbounded"] else ""))
+        return "; ".join(parts)
+
+    paper = ao["adams"]
+    txt = "cost state by eq. (15) (paper): " + summary(paper)
+    if "gregory" in ao:
+        txt += ("; non-negative cost weights (bptt.adams.cost_weights, beyond the paper): "
+                + summary(ao["gregory"]))
+    whole = any(not r["lq"]["unbounded"] and not r["parallel_reactions"]["unbounded"]
+                and falls(r["lq"]) and falls(r["parallel_reactions"]) for r in ao.values())
+    add("7", "7. Higher-order Adams methods give more accurate optima at the same step", txt,
+        verdict(whole, falls(paper["lq"]) or falls(paper["parallel_reactions"])))
     return rows

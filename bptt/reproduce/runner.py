@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from ..book import best_constant_eta
-from ..discrete import discretize
+from ..discrete import NonFiniteError, discretize
 from ..optimize import minimize
 from .cases import CASES, N, TAU, TF, Setting, build, passive, record
 from .claims import convergence_summary, corridor_metrics, metrics
@@ -266,40 +266,60 @@ def lq_benchmark():
                                [[0.2]], np.diag([2.0, 1.0]), x0=[1.0, -0.5], tf=1.0)
 
 
-def adams_order_accuracy(orders=(1, 2, 3, 4), N_lq=50, N_pr=100):
+def _order_run(problem, N, k, rule, u0, jacobian):
+    """L-BFGS-B on one discrete problem; ``None`` for the result if it ran away (non-finite)."""
+    d = discretize(problem, N, order=k, jacobian=jacobian, cost_rule=rule)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):   # runaways are expected (k >= 4)
+            return minimize(d, u0, method="l-bfgs-b", max_iter=500)
+    except NonFiniteError:
+        return None
+
+
+def adams_order_accuracy(orders=(1, 2, 3, 4, 5, 6), N_lq=50, N_pr=100, rules=("adams", "gregory")):
     """Claim 7 on problems with known optima: |J*_N - J*| at a fixed step, per Adams order.
 
     LQ (smooth optimum; continuous J* from the Riccati ODE) at ``tau = 1/N_lq``
     and parallel reactions (J* = -0.573545, bound as a penalty of weight 1e3)
-    at ``tau = 1/N_pr``; each discrete problem is solved to convergence by
-    L-BFGS-B with the exact gradient.
+    at ``tau = 1/N_pr``; each discrete problem is solved by L-BFGS-B with the
+    exact gradient, for each cost rule of :func:`bptt.discretize` (``"adams"``:
+    the paper's cost state, eq. (15); ``"gregory"``: non-negative weights).
+    Returns ``{rule: {"lq": ..., "parallel_reactions": ...}}``; an order whose
+    optimum is physically impossible (negative LQ cost, a yield outside [0, 1],
+    a negative penalty integral, a run that overflowed) is listed as
+    ``unbounded`` instead of given an error.
     """
     from .. import examples as ex
     lq = lq_benchmark()
     J_lq = ex.lq_continuous_optimum(lq)
     pr = ex.parallel_reactions(weight=1e3)
-    out = {"lq": {"tau": 1.0 / N_lq, "J_exact": J_lq, "error": {}, "unbounded": []},
-           "parallel_reactions": {"tau": 1.0 / N_pr, "J_exact": ex.PARALLEL_REACTIONS_J,
-                                  "error": {}, "unbounded": []}}
-    for k in orders:
-        # k >= 4: negative tail weights (bptt.adams.tail_weights) can make the discrete
-        # problem unbounded below; a physically impossible optimum flags it.
-        d = discretize(lq, N_lq, order=k, jacobian="analytic")
-        r = minimize(d, np.zeros((N_lq, 1)), method="l-bfgs-b", max_iter=500)
-        out["lq"].setdefault("messages", {})[str(k)] = r.message
-        if np.isfinite(r.cost) and r.cost >= 0.0:
-            out["lq"]["error"][str(k)] = abs(r.cost - J_lq)
-        else:
-            out["lq"]["unbounded"].append(k)
-        d = discretize(pr, N_pr, order=k, jacobian="central")
-        r = minimize(d, np.ones((N_pr, 1)), method="l-bfgs-b", max_iter=500)
-        x2 = float(r.states[-1, 1])
-        out["parallel_reactions"].setdefault("messages", {})[str(k)] = r.message
-        out["parallel_reactions"].setdefault("penalty", {})[str(k)] = float(r.cost + x2)
-        if np.isfinite(x2) and 0.0 <= x2 <= 1.0:
-            out["parallel_reactions"]["error"][str(k)] = abs(-x2 - ex.PARALLEL_REACTIONS_J)
-        else:
-            out["parallel_reactions"]["unbounded"].append(k)
+    out = {}
+    for rule in rules:
+        res = {"lq": {"tau": 1.0 / N_lq, "J_exact": J_lq, "error": {}, "unbounded": [],
+                      "messages": {}},
+               "parallel_reactions": {"tau": 1.0 / N_pr, "J_exact": ex.PARALLEL_REACTIONS_J,
+                                      "error": {}, "unbounded": [], "messages": {},
+                                      "penalty": {}}}
+        for k in orders:
+            a, key = res["lq"], str(k)
+            r = _order_run(lq, N_lq, k, rule, np.zeros((N_lq, 1)), "analytic")
+            a["messages"][key] = r.message if r is not None else "non-finite cost"
+            if r is not None and r.cost >= 0.0:
+                a["error"][key] = abs(r.cost - J_lq)
+            else:
+                a["unbounded"].append(k)
+            a = res["parallel_reactions"]
+            r = _order_run(pr, N_pr, k, rule, np.ones((N_pr, 1)), "central")
+            a["messages"][key] = r.message if r is not None else "non-finite cost"
+            x2 = float(r.states[-1, 1]) if r is not None else np.nan
+            pen = float(r.cost + x2) if r is not None else np.nan
+            # a negative penalty integral is a reward from negative weights: no optimum
+            if r is not None and 0.0 <= x2 <= 1.0 and pen >= -1e-9:
+                a["penalty"][key] = pen
+                a["error"][key] = abs(-x2 - ex.PARALLEL_REACTIONS_J)
+            else:
+                a["unbounded"].append(k)
+        out[rule] = res
     return out
 
 
