@@ -8,9 +8,10 @@ Public API
 ----------
 Problem
     A Bolza problem with penalty functions, eqs. (1)–(13).
-discretize(problem, N, order=1, jacobian="forward") -> Discretization
+discretize(problem, N, order=1, jacobian="forward", cost_rule="adams") -> Discretization
     Adams–Bashforth discretisation (RK4 start-up), eq. (15); ``simulate``,
-    ``cost`` and the exact BPTT ``gradient`` (adjoint or the paper's recursion).
+    ``cost`` and the exact BPTT ``gradient`` (adjoint or the paper's recursion);
+    ``cost_rule="gregory"`` integrates the running cost with non-negative weights.
 minimize(disc, u0, method="dai-yuan", step="supersab", ...) -> OptimizeResult
     Gradient descent, SuperSAB and nonlinear conjugate gradients, eqs. (21), (37)–(39).
 adams_bashforth_coefficients(k)
@@ -21,7 +22,8 @@ Trajectory, NonFiniteError, ParamLayout
 Subpackages (imported on first use): ``bptt.vehicle`` (the 10-DOF vehicle of
 Sec. V.A), ``bptt.reproduce`` (the paper's Sec. V), ``bptt.examples``
 (benchmark problems with known optima); modules ``bptt.directions`` and
-``bptt.steps`` hold the optimiser's parts.
+``bptt.steps`` hold the optimiser's parts; ``bptt.controls`` holds controls over blocks
+of steps (``HeldControls``, ``coarse_to_fine``, beyond the paper).
 """
 from .adams import adams_bashforth_coefficients, adams_bashforth_fractions
 from .discrete import Discretization, NonFiniteError, Trajectory, discretize
@@ -39,7 +41,7 @@ __version__ = "0.1.0"
 def __getattr__(name):
     # heavy subpackages load lazily so that `import bptt` stays fast
     if name in ("vehicle", "reproduce", "examples", "gradient", "directions", "steps", "layout",
-                "ilqr", "lbfgsb"):
+                "ilqr", "lbfgsb", "controls"):
         import importlib
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'bptt' has no attribute {name!r}")

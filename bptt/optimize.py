@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .controls import HeldControls
 from .directions import DIRECTIONS, direction_rule
 from .discrete import Discretization, NonFiniteError
 from .result import Objective, OptimizeResult, Record, make_result, progress_bar, stall_message
@@ -34,8 +35,9 @@ def _converged(rec, it, gn, gtol, ftol, window):
 
 
 def _check(disc, method, max_iter, eta0, ftol, window):
-    if not isinstance(disc, Discretization):
-        raise TypeError(f"disc must be a bptt.Discretization, got {type(disc).__name__}")
+    if not isinstance(disc, (Discretization, HeldControls)):
+        raise TypeError("disc must be a bptt.Discretization (or bptt.controls.HeldControls), "
+                        f"got {type(disc).__name__}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
@@ -59,6 +61,8 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
     Parameters
     ----------
     disc : Discretization
+        Or a :class:`bptt.controls.HeldControls` (controls held over blocks; not for
+        ``"ilqr"``/``"ddp"``), whose block values are then the unknowns.
     u0 : array (N, n_u)
         Initial control; any earlier solution can be used as a warm start.
     method : str

@@ -8,7 +8,7 @@ import pytest
 PKG = pathlib.Path(__file__).resolve().parents[1] / "bptt"
 SOLVER = ["problem", "adams", "discrete", "gradient", "optimize", "directions", "steps",
           "result", "lbfgsb", "ilqr", "_ilqr_kernels", "_kernels", "_signatures", "layout",
-          "examples", "book"]
+          "examples", "book", "controls"]
 
 
 def _modules():
