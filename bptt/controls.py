@@ -88,12 +88,14 @@ class HeldControls:
 
 
 def coarse_to_fine(disc: Discretization, u0, holds=(16, 4, 1), method: str = "l-bfgs-b",
-                   **options):
+                   final_options=None, **options):
     """Minimise on successively finer control grids, each warm-started from the last.
 
     ``holds`` are the block lengths (ending with 1, the full grid); ``u0`` is a
     control of ``disc`` (restricted to the first grid by block means); ``options``
-    go to every :func:`bptt.minimize` call (e.g. ``max_iter``, ``ftol``, ``window``).
+    go to every :func:`bptt.minimize` call (e.g. ``max_iter``, ``ftol``, ``window``;
+    the ``ftol`` test is what moves a stage on), ``final_options`` override them
+    for the full grid.
     Returns ``(result, stages)``: the final :class:`~bptt.OptimizeResult` on the full
     grid, with the histories of all stages concatenated (times from the start of the first),
     and the list of per-stage results.
@@ -107,7 +109,8 @@ def coarse_to_fine(disc: Discretization, u0, holds=(16, 4, 1), method: str = "l-
     for h in holds:
         target = HeldControls(disc, h) if h > 1 else disc
         w0 = target.restrict(u) if h > 1 else u
-        r = minimize(target, w0, method=method, **options)
+        kw = {**options, **(final_options or {})} if h == 1 else options
+        r = minimize(target, w0, method=method, **kw)
         u = target.expand(r.u) if h > 1 else r.u
         hh = dict(r.history)
         hh["time"] = np.asarray(hh["time"]) + t_off

@@ -1,6 +1,8 @@
 """The best cost the package finds for each converged case of :mod:`bptt.reproduce.runner`.
 
-    python -m bptt.reproduce.best --out results/
+    python -m bptt.reproduce.best --out results/           # best known cost per case
+    python -m bptt.reproduce.best --speed --out results/   # Figs. 1, 2 from u = 0, three ways
+    python -m bptt.reproduce.best --coarse --out results/  # every case, coarse-to-fine
 
 Reads ``results.json`` and ``trajectories.npz`` of a converged run, rebuilds the
 same discrete problems (Figs. 2–5 and 7 with the stored Fig. 1 steering and
@@ -25,7 +27,7 @@ from ..optimize import minimize
 from .cases import CASES, N, Setting, build
 from .runner import add_best_known, load
 
-__all__ = ["study", "speed_fig1", "reach", "main"]
+__all__ = ["study", "speed", "coarse_study", "reach", "main"]
 
 
 def _problems(results, recs):
@@ -96,29 +98,70 @@ def reach(cost, times, J_best, rel):
     return int(hit[0]), float(times[hit[0]])
 
 
-def speed_fig1(out="results", dy_iter=2400, lbfgs_iter=1500, log=print):
-    """Fig. 1 from ``u = 0`` by the paper's method and by L-BFGS-B, run long:
-    cost histories against iterations and time (``speed_fig1.json``), so that the
-    converged chain's warm start can be measured against plain Dai–Yuan + SuperSAB."""
-    s = Setting()
-    disc = build(s, "driver", 1.0, "tracking", None, None)
+def speed(out="results", case="fig1", dy_iter=2400, lbfgs_iter=1500, holds=(16, 4, 1),
+          log=print):
+    """One case from ``u = 0`` by the paper's method and by three runs beyond it, run
+    long: cost histories against iterations and time (``speed_<case>.json``).
+
+    Runs: Dai–Yuan + SuperSAB for ``dy_iter`` iterations; L-BFGS-B for ``lbfgs_iter``;
+    coarse-to-fine L-BFGS-B (:func:`bptt.controls.coarse_to_fine`: controls held over
+    ``holds`` steps, each stage until the best cost falls by at most 1e-4 over 50
+    iterations, then the full grid for ``lbfgs_iter``). Figs. 2–5 and 7 are rebuilt from
+    the stored Fig. 1 (so ``results`` must exist); the stored chain's history is in
+    ``trajectories.npz``.
+    """
+    from ..controls import coarse_to_fine
+    results, recs = load(out)
+    disc = dict((n, d) for n, _, d in _problems(results, recs))[case]
     u0 = np.zeros((N, 2))
     runs = {}
-    for key, kw in (("dai-yuan + supersab", dict(method="dai-yuan", max_iter=dy_iter,
-                                                  beta_max=s.beta_max)),
-                    ("l-bfgs-b", dict(method="l-bfgs-b", max_iter=lbfgs_iter))):
+    solvers = (
+        ("dai-yuan + supersab", lambda: minimize(disc, u0, method="dai-yuan", max_iter=dy_iter,
+                                                 beta_max=results["setting"]["beta_max"])),
+        ("l-bfgs-b", lambda: minimize(disc, u0, method="l-bfgs-b", max_iter=lbfgs_iter)),
+        (f"coarse-to-fine l-bfgs-b (hold {', '.join(map(str, holds))})",
+         lambda: coarse_to_fine(disc, u0, holds, max_iter=lbfgs_iter, ftol=1e-4, window=50,
+                                final_options={"ftol": 0.0})[0]))
+    for key, solve in solvers:
         t0 = time.perf_counter()
-        r = minimize(disc, u0, **kw)
+        r = solve()
         wall = time.perf_counter() - t0
         h = r.history
         runs[key] = {"cost": [float(c) for c in h["cost"]],
                      "time": [float(c) for c in np.asarray(h["time"]) - h["time"][0]],
                      "n_eval": int(r.n_eval), "n_iter": int(r.n_iter), "wall_time_s": wall,
                      "final_cost": float(r.cost), "status": r.status}
-        log(f"fig1 from u = 0, {key}: J = {r.cost:.7g} after {r.n_iter} iterations, {wall:.0f} s")
-    with open(os.path.join(out, "speed_fig1.json"), "w") as fh:
+        log(f"{case} from u = 0, {key}: J = {r.cost:.7g} after {r.n_iter} iterations, {wall:.0f} s")
+    with open(os.path.join(out, f"speed_{case}.json"), "w") as fh:
         json.dump(runs, fh)
     return runs
+
+
+def coarse_study(out="results", holds=(16, 4, 1), max_iter=3000, ftol=1e-4, window=50,
+                 log=print):
+    """Every converged case from ``u = 0`` by coarse-to-fine L-BFGS-B, each stage with the
+    converged runs' own ``ftol``/``window`` test, against the stored chain
+    (``coarse_to_fine.json``)."""
+    from ..controls import coarse_to_fine
+    results, recs = load(out)
+    rows = {"holds": list(holds), "ftol": ftol, "window": window, "cases": {}}
+    for name, _, disc in _problems(results, recs):
+        t0 = time.perf_counter()
+        r, stages = coarse_to_fine(disc, np.zeros((N, 2)), holds, max_iter=max_iter,
+                                   ftol=ftol, window=window)
+        wall = time.perf_counter() - t0
+        c = results["cases"][name]
+        rows["cases"][name] = {"cost": float(r.cost), "stage_iterations": [s.n_iter for s in stages],
+                               "wall_time_s": round(wall, 2), "status": r.status,
+                               "chain_cost": c["final_cost"], "chain_iterations": c["iterations"],
+                               "chain_wall_time_s": c["wall_time_s"],
+                               "best_known_cost": c.get("best_known_cost")}
+        log(f"{name}: coarse-to-fine J = {r.cost:.6g} ({[s.n_iter for s in stages]} iterations, "
+            f"{wall:.1f} s); chain J = {c['final_cost']:.6g} ({c['iterations']}, "
+            f"{c['wall_time_s']} s)")
+    with open(os.path.join(out, "coarse_to_fine.json"), "w") as fh:
+        json.dump(rows, fh, indent=1)
+    return rows
 
 
 def main(argv=None):
@@ -130,10 +173,16 @@ def main(argv=None):
     ap.add_argument("--dy-iter", type=int, default=300)
     ap.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
     ap.add_argument("--speed", action="store_true",
-                    help="instead: Fig. 1 from u = 0 by Dai-Yuan and L-BFGS-B, run long")
+                    help="instead: Figs. 1 and 2 from u = 0 by Dai-Yuan, L-BFGS-B and "
+                         "coarse-to-fine L-BFGS-B, run long")
+    ap.add_argument("--coarse", action="store_true",
+                    help="instead: every case from u = 0 by coarse-to-fine L-BFGS-B")
     a = ap.parse_args(argv)
-    if a.speed:
-        speed_fig1(a.out)
+    if a.coarse:
+        coarse_study(a.out)
+    elif a.speed:
+        for case in ("fig1", "fig2"):
+            speed(a.out, case)
     else:
         study(a.out, a.lbfgs_iter, a.ilqr_iter, a.dy_iter,
               a.cases.split(",") if a.cases else None)

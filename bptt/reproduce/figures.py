@@ -13,7 +13,7 @@ import os
 import numpy as np
 
 __all__ = ["tracking_figure", "roll_figure", "comparison_figure", "convergence_figure",
-           "save_figures"]
+           "speed_figure", "save_figures"]
 
 G = 9.81
 _DEG = 180.0 / np.pi
@@ -130,6 +130,31 @@ def convergence_figure(histories, J_ref=None, title="", ax=None):
     ax.legend(fontsize=8)
     if title:
         ax.set_title(title)
+    return fig
+
+
+def speed_figure(runs, J_best, title=""):
+    """Excess of the best cost so far over ``J_best``, against iterations and wall time.
+
+    ``runs`` maps label -> ``(cost history, time history or None)``; a run without
+    times is drawn in the iteration panel only.
+    """
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(14, 4.2), constrained_layout=True)
+    for (label, (J, t)), ls in zip(runs.items(), _STYLES * 3):
+        ex = np.maximum(np.minimum.accumulate(np.asarray(J, float)) / J_best - 1.0, 1e-7)
+        ax[0].plot(np.arange(ex.size), ex, ls, label=label)
+        if t is not None:
+            ax[1].plot(np.asarray(t, float), ex, ls, label=label)
+    ax[0].set_xlabel("iteration (one cost and gradient each) [-]")
+    ax[1].set_xlabel("wall time [s]")
+    for a in ax:
+        a.set_yscale("log")
+        a.set_ylabel(f"J_best so far / {J_best:.6g} - 1 [-]")
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
     return fig
 
 
