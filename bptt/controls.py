@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .discrete import Discretization
+from .discrete import Discretization, control_array
 
 __all__ = ["HeldControls", "coarse_to_fine"]
 
@@ -44,18 +44,7 @@ class HeldControls:
 
     def check_u(self, w) -> np.ndarray:
         """``w`` as a C-contiguous float64 array of shape ``(N, n_u)`` (blocks)."""
-        try:
-            arr = np.ascontiguousarray(w, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"w must be a float array of shape ({self.N}, {self.n_u})") from exc
-        if arr.shape == (self.N * self.n_u,):
-            arr = arr.reshape(self.N, self.n_u)
-        if arr.shape != (self.N, self.n_u):
-            raise ValueError(f"w must have shape (blocks, n_u) = ({self.N}, {self.n_u}), "
-                             f"got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError("w must be finite, got NaN or inf entries")
-        return arr
+        return control_array(w, self.N, self.n_u, name="w", what="blocks")
 
     def expand(self, w) -> np.ndarray:
         """Controls ``u`` (disc.N, n_u) of the block values ``w``."""

@@ -142,17 +142,7 @@ class Discretization:
     def check_u(self, u) -> np.ndarray:
         """``u`` as a C-contiguous float64 array of shape ``(N, n_u)`` (a flat
         ``(N * n_u,)`` vector is reshaped); raises on a wrong shape or NaN/inf."""
-        try:
-            arr = np.ascontiguousarray(u, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"u must be a float array of shape ({self.N}, {self.n_u})") from exc
-        if arr.shape == (self.N * self.n_u,):
-            arr = arr.reshape(self.N, self.n_u)
-        if arr.shape != (self.N, self.n_u):
-            raise ValueError(f"u must have shape (N, n_u) = ({self.N}, {self.n_u}), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError("u must be finite, got NaN or inf entries")
-        return arr
+        return control_array(u, self.N, self.n_u)
 
     def _args(self):
         # the four running-cost callables and their weights, in kernel order
@@ -365,6 +355,23 @@ class Discretization:
         rule = "" if self.cost_rule == "adams" else f", cost_rule={self.cost_rule!r}"
         return (f"Discretization(N={self.N}, order={self.order}, tau={self.tau:.4g}, "
                 f"jacobian={self.jacobian!r}{threads}{rule}, {self.problem!r})")
+
+
+def control_array(u, rows: int, n_u: int, name: str = "u", what: str = "N") -> np.ndarray:
+    """``u`` as a C-contiguous float64 ``(rows, n_u)`` array (a flat vector is reshaped);
+    ``TypeError``/``ValueError`` naming ``name`` on anything else or on NaN/inf."""
+    try:
+        arr = np.ascontiguousarray(u, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a float array of shape ({rows}, {n_u})") from exc
+    if arr.shape == (rows * n_u,):
+        arr = arr.reshape(rows, n_u)
+    if arr.shape != (rows, n_u):
+        raise ValueError(f"{name} must have shape ({what}, n_u) = ({rows}, {n_u}), "
+                         f"got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got NaN or inf entries")
+    return arr
 
 
 def _check_threads(threads):

@@ -7,8 +7,7 @@ import pytest
 import bptt
 from bptt.adams import (adams_bashforth_coefficients, adams_bashforth_fractions,
                         extended_jacobians, extended_state, extended_step)
-from conftest import (AB_TABLE, ODE_X0, ode_dynamics, ode_exact, ode_running,
-                      reference_simulate, test_control)
+from conftest import (AB_TABLE, ODE_X0, ode_exact, reference_simulate, test_control)
 
 
 # ---------------------------------------------------------------- coefficients
@@ -62,17 +61,12 @@ def _slope(Ns, errs):
     return np.polyfit(np.log(2.0 / np.asarray(Ns)), np.log(errs), 1)[0]
 
 
-@pytest.fixture(scope="module")
-def ode():
-    return bptt.Problem(ode_dynamics, ODE_X0, 2.0, 1, running_cost=ode_running)
-
-
 @pytest.mark.parametrize("k", range(1, 7))
-def test_observed_order_of_states_and_cost_state(ode, k):
+def test_observed_order_of_states_and_cost_state(ode_problem, k):
     xe, Ce = ode_exact(2.0)
     ex, ec = [], []
     for N in _GRIDS[k]:
-        X = bptt.discretize(ode, N, order=k).simulate(np.zeros((N, 1)), include_cost=True)
+        X = bptt.discretize(ode_problem, N, order=k).simulate(np.zeros((N, 1)), include_cost=True)
         assert X.shape == (N + 1, 4)
         np.testing.assert_array_equal(X[0], np.append(ODE_X0, 0.0))
         ex.append(np.max(np.abs(X[-1, :3] - xe)))
@@ -82,16 +76,17 @@ def test_observed_order_of_states_and_cost_state(ode, k):
     assert abs(_slope(_GRIDS[k], ec) - k) < tol, ec
 
 
-def test_order_6_is_at_least_5_asymptotically(ode):
+def test_order_6_is_at_least_5_asymptotically(ode_problem):
     # documents the RK4 start-up limit: between N = 80 and 160 the slope is ~5, not 6
     xe, _ = ode_exact(2.0)
-    e = [np.max(np.abs(bptt.discretize(ode, N, order=6).simulate(np.zeros((N, 1)))[-1] - xe))
+    e = [np.max(np.abs(bptt.discretize(ode_problem, N, order=6).simulate(np.zeros((N, 1)))[-1]
+                       - xe))
          for N in (80, 160)]
     assert np.log2(e[0] / e[1]) > 4.5
 
 
-def test_time_grid(ode):
-    d = bptt.discretize(ode, 8, order=2)
+def test_time_grid(ode_problem):
+    d = bptt.discretize(ode_problem, 8, order=2)
     np.testing.assert_allclose(d.t, np.linspace(0.0, 2.0, 9), rtol=0, atol=1e-15)
     assert d.tau == 0.25
 

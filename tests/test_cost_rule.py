@@ -8,7 +8,7 @@ import bptt
 from bptt import examples as ex
 from bptt.adams import cost_weights, gregory_fractions, tail_weights
 from bptt.book import fd_gradient
-from conftest import ODE_X0, make_lq, ode_dynamics, ode_exact, ode_running, test_control
+from conftest import make_lq, ode_exact, test_control
 
 
 def _exact_weights(k, N):
@@ -56,16 +56,11 @@ def test_quadrature_converges_at_its_order_on_exp():
         assert np.log2(e[0] / e[1]) > k - 0.3, (k, e)
 
 
-@pytest.fixture(scope="module")
-def ode():
-    return bptt.Problem(ode_dynamics, ODE_X0, 2.0, 1, running_cost=ode_running)
-
-
 @pytest.mark.parametrize("k", range(2, 7))
-def test_cost_state_has_order_k(ode, k):
+def test_cost_state_has_order_k(ode_problem, k):
     _, Ce = ode_exact(2.0)
     Ns = (80, 160, 320) if k <= 4 else (40, 80)
-    err = [abs(bptt.discretize(ode, N, order=k, cost_rule="gregory")
+    err = [abs(bptt.discretize(ode_problem, N, order=k, cost_rule="gregory")
                .simulate(np.zeros((N, 1)), include_cost=True)[-1, 3] - Ce) for N in Ns]
     slope = -np.polyfit(np.log(Ns), np.log(err), 1)[0]
     assert slope > k - 0.3, (k, err)
