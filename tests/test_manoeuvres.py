@@ -255,3 +255,22 @@ def test_stalled_window_and_last_drop():
     assert said == [False, False, False, False, True, True]
     assert last_drop([4.0, 2.0, 2.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.9], frac=0.2) == \
         pytest.approx(0.1 / 0.9)
+
+
+def test_setting_without_driver_lag_is_the_papers_driver():
+    """Setting(driver_lag=False): the 18-state car whose front angle is u[0] at once (1 unit =
+    1 deg) and cost (40) without the rate term; the default lags it, s(i) = c (1 - (1 - tau/T)^i)."""
+    from bptt.reproduce.cases import N as NC, TAU as TC, Setting, build, record
+    man = M.DoubleLaneChange()
+    u = np.zeros((NC, 2))
+    u[:, 0] = 2.0
+    df = {}
+    for lag in (False, True):
+        d = build(Setting(driver_lag=lag), "driver", 1.0, "tracking", None, None)
+        assert d.problem.n_x == M.IS + lag
+        assert d.problem.running_cost is (M.driver_tracking_cost if lag else M.tracking_cost)
+        tr = d.trajectory(u)
+        df[lag] = np.degrees(record(tr.x, u, d.t, d.problem.params, "driver")["delta_f"][:NC])
+    assert np.allclose(df[False], 2.0, rtol=1e-12)
+    i = np.arange(NC)
+    assert np.allclose(df[True], 2.0 * (1 - (1 - TC / man.T_steer) ** i), rtol=1e-10, atol=1e-12)

@@ -3,6 +3,7 @@
     python -m bptt.reproduce.best --out results/           # best known cost per case
     python -m bptt.reproduce.best --speed --out results/   # Figs. 1, 2 from u = 0, three ways
     python -m bptt.reproduce.best --coarse --out results/  # every case, coarse-to-fine
+    python -m bptt.reproduce.best --formulation --out results/   # chapter 6's driver and sigma
 
 Reads ``results.json`` and ``trajectories.npz`` of a converged run, rebuilds the
 same discrete problems (Figs. 2–5 and 7 with the stored Fig. 1 steering and
@@ -12,6 +13,7 @@ Riccati sweeps on the same Jacobians, :mod:`bptt.ilqr`), Dai–Yuan + SuperSAB
 run on from the converged control, and L-BFGS-B restarted from ``u = 0``. Writes
 ``best_known.json`` (per case: the cost it started from, the best found and by
 which run) and adds ``best_known_cost`` / ``gap`` to ``results.json``.
+``--formulation`` (:func:`formulation_study`) needs no stored run.
 """
 
 from __future__ import annotations
@@ -24,10 +26,11 @@ import time
 import numpy as np
 
 from ..optimize import minimize
-from .cases import CASES, N, Setting, build
-from .runner import add_best_known, load
+from .cases import CASES, N, TAU, Setting, build, record
+from .claims import metrics
+from .runner import _steer_rate, add_best_known, load
 
-__all__ = ["study", "speed", "coarse_study", "reach", "main"]
+__all__ = ["study", "speed", "coarse_study", "formulation_study", "reach", "main"]
 
 
 def _problems(results, recs):
@@ -164,6 +167,62 @@ def coarse_study(out="results", holds=(16, 4, 1), max_iter=3000, ftol=1e-4, wind
     return rows
 
 
+#: the runs of :func:`formulation_study`: key -> (label, driver lag, changes to the manoeuvre)
+FORMULATIONS = {
+    "paper": ("the paper's: no lag, no rate cost", False, {"R_rate": 0.0}),
+    "lag": ("lag, no rate cost", True, {"R_rate": 0.0}),
+    "used": ("lag and rate cost (used)", True, {}),
+    "sigma26": ("lag and rate cost, sigma = 26 m", True, {"sigma": 26.0}),
+}
+
+
+def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75):
+    """Chapter 6's choices measured on the Fig. 1 problem (ideal driver, mu = 1, tracking
+    (40) against eqs. (41)–(42)): L-BFGS-B from ``u = 0`` for ``iterations`` iterations
+    on each formulation of :data:`FORMULATIONS` (the paper's driver without the lag or the
+    rate cost, the lag alone, lag and rate cost as used, and the used one with sigma = 26 m
+    in (42)). Writes ``formulation.json``: per run J, peak |a_y|, RMS lateral error, peak
+    front road-wheel steering rate and angle, the time with |a_y| > ``ay_limit_g``,
+    iterations, status and wall time. The used run at sigma = 20 m is also the sigma = 20 m row of the
+    width comparison (the runs are deterministic)."""
+    if not (isinstance(iterations, int) and iterations > 0):
+        raise ValueError(f"iterations must be an int > 0, got {iterations!r}")
+    base = Setting().manoeuvre
+    rows = {"setting": {"case": "fig1", "actuators": "driver", "mu": 1.0, "task": "tracking",
+                        "method": "l-bfgs-b", "start": "u = 0", "iterations": iterations,
+                        "ftol": 0.0, "gtol": 0.0, "ay_limit_g": ay_limit_g,
+                        "tf": float(N * TAU), "tau": TAU, "N": N,
+                        "manoeuvre": {k: getattr(base, k) for k in base.__dataclass_fields__}},
+            "runs": {}}
+    for key, (label, lag, changes) in FORMULATIONS.items():
+        s = Setting(manoeuvre=base.replace(**changes), driver_lag=lag)
+        disc = build(s, "driver", 1.0, "tracking", None, None)
+        t0 = time.perf_counter()
+        r = minimize(disc, np.zeros((N, 2)), method="l-bfgs-b", max_iter=iterations)
+        wall = time.perf_counter() - t0
+        rec = record(r.states, r.u, disc.t, disc.problem.params, "driver")
+        man = s.manoeuvre
+        XR, YR = man.reference(s.t)
+        m = metrics(rec, {"t": s.t, "X": XR, "Y": YR}, man.X0 / man.U0)
+        over = float(np.count_nonzero(np.abs(rec["ay"]) > ay_limit_g * 9.81) * TAU)
+        rows["runs"][key] = {
+            "label": label, "driver_lag": lag, "T_steer": man.T_steer if lag else 0.0,
+            "R_rate": man.R_rate, "sigma": man.sigma, "cost": float(r.cost),
+            "peak_ay_g": m["peak_ay_g"], "rms_ey_m": m["rms_ey_m"],
+            "peak_steer_rate_deg_s": _steer_rate(rec), "time_over_ay_limit_s": over,
+            "peak_delta_f_deg": float(np.degrees(np.max(np.abs(rec["delta_f"])))),
+            "iterations": int(r.n_iter), "status": r.status, "message": r.message,
+            "wall_time_s": round(wall, 1)}
+        log(f"{label}: J = {r.cost:.5g}, peak a_y {m['peak_ay_g']:.3f} g, RMS e_y "
+            f"{m['rms_ey_m']:.4f} m, peak steering rate {_steer_rate(rec):.0f} deg/s, "
+            f"|a_y| > {ay_limit_g} g for {over:.2f} s; {r.n_iter} iterations ({r.status}), "
+            f"{wall:.0f} s")
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "formulation.json"), "w") as fh:
+        json.dump(rows, fh, indent=1)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bptt.reproduce.best",
                                  description=__doc__.split("\n")[0])
@@ -177,8 +236,13 @@ def main(argv=None):
                          "coarse-to-fine L-BFGS-B, run long")
     ap.add_argument("--coarse", action="store_true",
                     help="instead: every case from u = 0 by coarse-to-fine L-BFGS-B")
+    ap.add_argument("--formulation", action="store_true",
+                    help="instead: the Fig. 1 problem from u = 0 by L-BFGS-B without the "
+                         "driver's lag, without its rate cost, as used, and with sigma = 26 m")
     a = ap.parse_args(argv)
-    if a.coarse:
+    if a.formulation:
+        formulation_study(a.out)
+    elif a.coarse:
         coarse_study(a.out)
     elif a.speed:
         for case in ("fig1", "fig2"):

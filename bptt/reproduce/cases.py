@@ -36,10 +36,13 @@ class Setting:
     """Shared configuration of the reproduction (manoeuvre, vehicle, optimiser).
 
     ``jacobian`` and ``threads`` are those of :func:`bptt.discretize` (threads of the
-    parallel Jacobians; None: numba's thread count; results are bitwise the same)."""
+    parallel Jacobians; None: numba's thread count; results are bitwise the same).
+    ``driver_lag``: the driver steers through the lag and rate cost of chapter 6
+    (:func:`~bptt.reproduce.manoeuvres.driver_rhs`); False: the paper's driver, whose
+    ``u[0]`` is the front road-wheel angle itself and whose cost is (40) alone."""
 
     def __init__(self, iterations=400, beta_max=1.0, manoeuvre=None, vehicle_params=None,
-                 order=1, jacobian="analytic", threads=None):
+                 order=1, jacobian="analytic", threads=None, driver_lag=True):
         self.iterations = iterations
         self.beta_max = beta_max
         self.manoeuvre = manoeuvre or DoubleLaneChange()
@@ -47,6 +50,7 @@ class Setting:
         self.order = order
         self.jacobian = jacobian
         self.threads = threads
+        self.driver_lag = bool(driver_lag)
         self.t = np.arange(N + 1) * TAU
 
     def manoeuvre_for(self, actuators):
@@ -80,7 +84,7 @@ def build(setting: Setting, actuators, mu, task, delta_f, ref, exit=True):
     x0 = vehicle.initial_state(setting.manoeuvre.U0, setting.vp)
     man = setting.manoeuvre_for(actuators)
     # the driver steers through a first-order lag with a steering-rate cost (chapter 6)
-    rhs = driver_rhs if actuators == "driver" else vehicle.rhs10
+    rhs = driver_rhs if actuators == "driver" and setting.driver_lag else vehicle.rhs10
     # the exact derivatives only when asked for (compiling jac10 cold takes seconds)
     exact = setting.jacobian == "analytic"
     if ref is None:
