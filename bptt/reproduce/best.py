@@ -183,7 +183,7 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
     rate cost, the lag alone, lag and rate cost as used, and the used one with sigma = 26 m
     in (42)). Writes ``formulation.json``: per run J, peak |a_y|, RMS lateral error, peak
     front road-wheel steering rate and angle, the time with |a_y| > ``ay_limit_g``,
-    iterations, status and wall time. The used run at sigma = 20 m is also the sigma = 20 m row of the
+    iterations, status, wall time, and the peak steering rate every 100 iterations. The used run at sigma = 20 m is also the sigma = 20 m row of the
     width comparison (the runs are deterministic)."""
     if not (isinstance(iterations, int) and iterations > 0):
         raise ValueError(f"iterations must be an int > 0, got {iterations!r}")
@@ -197,8 +197,19 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
     for key, (label, lag, changes) in FORMULATIONS.items():
         s = Setting(manoeuvre=base.replace(**changes), driver_lag=lag)
         disc = build(s, "driver", 1.0, "tracking", None, None)
+        rate_at = {}
+
+        def watch(it, u, J, g):
+            # the peak steering rate along the run: does the formulation drift into chatter?
+            if it % 100 == 0:
+                tr = disc.trajectory(np.ascontiguousarray(u))
+                rate_at[str(it)] = _steer_rate(record(tr.x, u, disc.t, disc.problem.params,
+                                                      "driver"))
+            return False
+
         t0 = time.perf_counter()
-        r = minimize(disc, np.zeros((N, 2)), method="l-bfgs-b", max_iter=iterations)
+        r = minimize(disc, np.zeros((N, 2)), method="l-bfgs-b", max_iter=iterations,
+                     callback=watch)
         wall = time.perf_counter() - t0
         rec = record(r.states, r.u, disc.t, disc.problem.params, "driver")
         man = s.manoeuvre
@@ -211,6 +222,7 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
             "peak_ay_g": m["peak_ay_g"], "rms_ey_m": m["rms_ey_m"],
             "peak_steer_rate_deg_s": _steer_rate(rec), "time_over_ay_limit_s": over,
             "peak_delta_f_deg": float(np.degrees(np.max(np.abs(rec["delta_f"])))),
+            "peak_steer_rate_by_iteration_deg_s": rate_at,
             "iterations": int(r.n_iter), "status": r.status, "message": r.message,
             "wall_time_s": round(wall, 1)}
         log(f"{label}: J = {r.cost:.5g}, peak a_y {m['peak_ay_g']:.3f} g, RMS e_y "
