@@ -28,7 +28,7 @@ import numpy as np
 from ..optimize import minimize
 from .cases import CASES, N, TAU, Setting, build, record
 from .claims import metrics
-from .runner import _steer_rate, add_best_known, load
+from .runner import add_best_known, load, steer_rate
 
 __all__ = ["study", "speed", "coarse_study", "formulation_study", "reach", "main"]
 
@@ -203,8 +203,8 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
             # the peak steering rate along the run: does the formulation drift into chatter?
             if it % 100 == 0:
                 tr = disc.trajectory(np.ascontiguousarray(u))
-                rate_at[str(it)] = _steer_rate(record(tr.x, u, disc.t, disc.problem.params,
-                                                      "driver"))
+                rate_at[str(it)] = steer_rate(record(tr.x, u, disc.t, disc.problem.params,
+                                                     "driver"))
             return False
 
         t0 = time.perf_counter()
@@ -220,13 +220,13 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
             "label": label, "driver_lag": lag, "T_steer": man.T_steer if lag else 0.0,
             "R_rate": man.R_rate, "sigma": man.sigma, "cost": float(r.cost),
             "peak_ay_g": m["peak_ay_g"], "rms_ey_m": m["rms_ey_m"],
-            "peak_steer_rate_deg_s": _steer_rate(rec), "time_over_ay_limit_s": over,
+            "peak_steer_rate_deg_s": steer_rate(rec), "time_over_ay_limit_s": over,
             "peak_delta_f_deg": float(np.degrees(np.max(np.abs(rec["delta_f"])))),
             "peak_steer_rate_by_iteration_deg_s": rate_at,
             "iterations": int(r.n_iter), "status": r.status, "message": r.message,
             "wall_time_s": round(wall, 1)}
         log(f"{label}: J = {r.cost:.5g}, peak a_y {m['peak_ay_g']:.3f} g, RMS e_y "
-            f"{m['rms_ey_m']:.4f} m, peak steering rate {_steer_rate(rec):.0f} deg/s, "
+            f"{m['rms_ey_m']:.4f} m, peak steering rate {steer_rate(rec):.0f} deg/s, "
             f"|a_y| > {ay_limit_g} g for {over:.2f} s; {r.n_iter} iterations ({r.status}), "
             f"{wall:.0f} s")
     os.makedirs(out, exist_ok=True)

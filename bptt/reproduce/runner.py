@@ -30,7 +30,7 @@ from ..optimize import minimize
 from .cases import CASES, N, TAU, TF, Setting, build, passive, record
 from .claims import convergence_summary, corridor_metrics, metrics
 
-__all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "adams_order_accuracy", "lq_benchmark", "main"]
+__all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "steer_rate", "adams_order_accuracy", "lq_benchmark", "main"]
 
 
 def _finite_check(rec, name):
@@ -66,7 +66,8 @@ def last_drop(cost, frac=0.1):
     return float((J[k] - J[-1]) / abs(J[-1]))
 
 
-def _steer_rate(rec):
+def steer_rate(rec):
+    """Peak front road-wheel steering rate of a record, deg/s (first differences over tau)."""
     return float(np.max(np.abs(np.diff(np.degrees(rec["delta_f"])))) / TAU)
 
 
@@ -92,7 +93,7 @@ def _chain(s, solve, tag, log):
         m.update(iterations=int(hist.size - 1), final_cost=float(res.cost),
                  initial_cost=float(hist[0]), wall_time_s=round(wall, 2),
                  status=res.status, message=res.message, success=bool(res.success),
-                 last10_drop=last_drop(hist), peak_steer_rate_deg_s=_steer_rate(rec))
+                 last10_drop=last_drop(hist), peak_steer_rate_deg_s=steer_rate(rec))
         if corridor:
             m.update(corridor_metrics(rec, man))
         cases[name] = m
