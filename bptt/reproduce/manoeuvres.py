@@ -69,8 +69,9 @@ class DoubleLaneChange:
     - ``sigma = 20`` m, ``epsilon = 4``: judged so that the reference asks for a
       peak lateral acceleration ``U0^2 Y''`` of about 1.9 g, more than the tyres
       give at mu = 1, so that the ideal driver has to work near the limit as in
-      Fig. 1 (wider bumps, e.g. sigma = 26 m, were tracked at under 0.5 g; a
-      larger epsilon gives a flatter top and steeper flanks).
+      Fig. 1 (sigma = 26 m asks for about 1.1 g, and its optimum peaks at 0.76 g
+      with a third of the RMS error: chapter 6; a larger epsilon gives a flatter
+      top and steeper flanks).
     - ``K_x = 0``, ``K_y = 1``: the car coasts (22 -> ~20 m/s) and no control
       can hold its speed, so ``X - X_R`` grows whatever the steering does; with
       ``K_x > 0`` the optimum steers *less*, to lose less speed to cornering
