@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fd_gradient", "fd_jacobian", "best_constant_eta", "max_rel"]
+__all__ = ["fd_gradient", "fd_jacobian", "best_constant_eta", "max_rel", "quadratic_hessian"]
 
 
 def fd_gradient(fun, u, h: float = 1e-6) -> np.ndarray:
@@ -77,3 +77,16 @@ def best_constant_eta(disc, u0, trial_iter: int = 15, max_trials: int = 8):
         if monotone(eta):
             return eta, True
     return eta, False
+
+
+def quadratic_hessian(disc):
+    """Hessian ``H`` (symmetrised) and gradient ``g0`` at ``u = 0`` of a discrete cost
+    that is quadratic in ``u`` (an LQ problem), column by column from BPTT gradients:
+    ``H e_j = g(e_j) - g(0)`` exactly, so its stationary point solves ``H u = -g0``.
+    Single-control problems only (``n_u = 1``)."""
+    if disc.n_u != 1:
+        raise ValueError(f"disc must have one control, got n_u = {disc.n_u}")
+    N = disc.N
+    g0 = disc.gradient(np.zeros((N, 1)))[:, 0]
+    H = np.column_stack([disc.gradient(np.eye(N)[j][:, None])[:, 0] - g0 for j in range(N)])
+    return 0.5 * (H + H.T), g0

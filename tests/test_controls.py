@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import bptt
-from bptt.book import fd_gradient
+from bptt.book import fd_gradient, quadratic_hessian
 from bptt.controls import HeldControls, coarse_to_fine
 from conftest import make_lq, test_control
 
@@ -32,8 +32,7 @@ def test_expand_and_restrict():
 def test_held_lq_optimum_is_the_projected_quadratic():
     # J(P w) is quadratic with Hessian P^T H P: its minimiser solves P^T H P w = -P^T g0
     d = bptt.discretize(make_lq(), 40, jacobian="analytic")
-    g0 = d.gradient(np.zeros((40, 1)))[:, 0]
-    H = np.column_stack([d.gradient(np.eye(40)[j][:, None])[:, 0] - g0 for j in range(40)])
+    H, g0 = quadratic_hessian(d)
     Pm = np.repeat(np.eye(8), 5, axis=0)
     w_star = np.linalg.solve(Pm.T @ H @ Pm, -Pm.T @ g0)
     P = HeldControls(d, 5)

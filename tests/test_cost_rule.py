@@ -7,7 +7,7 @@ import pytest
 import bptt
 from bptt import examples as ex
 from bptt.adams import cost_weights, gregory_fractions, tail_weights
-from bptt.book import fd_gradient
+from bptt.book import fd_gradient, quadratic_hessian
 from conftest import make_lq, ode_exact, test_control
 
 
@@ -19,13 +19,6 @@ def _exact_weights(k, N):
     for i, x in enumerate(right):
         w[N - 1 - i] = x
     return w
-
-
-def _hessian(d):
-    """Hessian and gradient at u = 0 of a discrete cost that is quadratic in u (LQ)."""
-    g0 = d.gradient(np.zeros((d.N, 1)))[:, 0]
-    H = np.column_stack([d.gradient(np.eye(d.N)[j][:, None])[:, 0] - g0 for j in range(d.N)])
-    return 0.5 * (H + H.T), g0
 
 
 @pytest.mark.parametrize("k", range(1, 7))
@@ -101,7 +94,7 @@ def test_lq_problem_becomes_bounded(k):
     N = 40
     eig = {}
     for rule in ("adams", "gregory"):
-        H, _ = _hessian(bptt.discretize(lq, N, order=k, jacobian="analytic", cost_rule=rule))
+        H, _ = quadratic_hessian(bptt.discretize(lq, N, order=k, jacobian="analytic", cost_rule=rule))
         eig[rule] = np.linalg.eigvalsh(H)[0]
     assert eig["adams"] < 0 < eig["gregory"]
 
@@ -114,7 +107,7 @@ def test_gregory_lq_optimum_is_found_and_converges():
     err = []
     for N in (40, 160):
         d = bptt.discretize(lq, N, order=4, jacobian="analytic", cost_rule="gregory")
-        H, g0 = _hessian(d)
+        H, g0 = quadratic_hessian(d)
         J_star = d.cost(np.linalg.solve(H, -g0)[:, None])
         r = bptt.minimize(d, np.zeros((N, 1)), method="l-bfgs-b", max_iter=500)
         assert abs(r.cost - J_star) <= 1e-8 * J_star
