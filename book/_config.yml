@@ -26,7 +26,7 @@ execute:
   execute_notebooks: force   # re-run every chapter on every build (cache mode misses changes in bptt/)
   timeout: 600               # seconds per cell (nbval: --nbval-cell-timeout=600): 3x the slowest cell measured (chapter 8 IPOPT study, ~200 s on a busy 2-core machine)
   # chapters 1-3 and 5-7 (cells of seconds) set 180 s in their metadata (execution.timeout): in two of
-  # three full builds chapter 6 took 610 s (10 s alone) with its kernel idle and every output present;
+  # four full builds chapter 6 took 610 s (10 s alone) with its kernel idle and every output present;
   # the message nbclient waited for was not found, and the shorter timeout bounds what it can cost
   allow_errors: false        # stop a notebook at its first failing cell ...
   raise_on_error: true       # ... and make the whole build exit non-zero
