@@ -212,9 +212,7 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, q, Xs, C, Fs, Fc):
             w = tau / 6.0
             for r in range(n):
                 Xs[i + 1, r] = Xs[i, r] + w * (K[0, r] + 2.0 * K[1, r] + 2.0 * K[2, r] + K[3, r])
-            if quad:
-                C[i + 1] = C[i] + tau * q[i] * Fc[i]
-            else:
+            if not quad:
                 C[i + 1] = C[i] + w * (Kc[0] + 2.0 * Kc[1] + 2.0 * Kc[2] + Kc[3])
         else:
             for r in range(n):
@@ -222,13 +220,13 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, q, Xs, C, Fs, Fc):
                 for j in range(k):
                     acc += a[j] * Fs[i - j, r]
                 Xs[i + 1, r] = Xs[i, r] + tau * acc
-            if quad:
-                C[i + 1] = C[i] + tau * q[i] * Fc[i]
-            else:
+            if not quad:
                 acc = 0.0
                 for j in range(k):
                     acc += a[j] * Fc[i - j]
                 C[i + 1] = C[i] + tau * acc
+        if quad:    # the cost by the given weights, start-up and Adams steps alike
+            C[i + 1] = C[i] + tau * q[i] * Fc[i]
         if not (_all_finite(Xs[i + 1]) and np.isfinite(C[i + 1])):
             return i
     return -1

@@ -40,7 +40,7 @@ class HeldControls:
         self.N = -(-disc.N // self.hold)
         self.n_u, self.n_x = disc.n_u, disc.n_x
         self._starts = np.arange(0, disc.N, self.hold)
-        self._sizes = np.diff(np.append(self._starts, disc.N)).astype(float)
+        self._sizes = np.diff(np.append(self._starts, disc.N))   # steps per block
 
     def check_u(self, w) -> np.ndarray:
         """``w`` as a C-contiguous float64 array of shape ``(N, n_u)`` (blocks)."""
@@ -48,15 +48,12 @@ class HeldControls:
 
     def expand(self, w) -> np.ndarray:
         """Controls ``u`` (disc.N, n_u) of the block values ``w``."""
-        return np.repeat(self.check_u(w), self._sizes.astype(int), axis=0)
+        return np.repeat(self.check_u(w), self._sizes, axis=0)
 
     def restrict(self, u) -> np.ndarray:
         """Block values closest (least squares) to the controls ``u``: the block means."""
         u = self.disc.check_u(u)
         return np.add.reduceat(u, self._starts, axis=0) / self._sizes[:, None]
-
-    def trajectory(self, w):
-        return self.disc.trajectory(self.expand(w))
 
     def cost(self, w) -> float:
         return self.disc.cost(self.expand(w))

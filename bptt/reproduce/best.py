@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from ..controls import coarse_to_fine
 from ..optimize import minimize
 from .cases import CASES, N, TAU, Setting, build, record
 from .claims import metrics
@@ -33,12 +34,18 @@ from .runner import add_best_known, load, steer_rate
 __all__ = ["study", "speed", "coarse_study", "formulation_study", "reach", "main"]
 
 
-def _problems(results, recs):
+#: the optimised cases, in the order the runner solves them
+CASE_NAMES = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7")
+
+
+def _problems(results, recs, names=CASE_NAMES):
+    """``(name, source of the steering, Discretization)`` of the stored converged cases
+    ``names``, rebuilt as :func:`bptt.reproduce.runner.run` built them."""
     st = results["setting"]
     s = Setting(iterations=st["iterations"], beta_max=st["beta_max"])
     df1 = recs["fig1"]["delta_f"][:N].copy()
     ref1 = {k: recs["fig1_reached"][k] for k in ("t", "X", "Y")}
-    for name in ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7"):
+    for name in names:
         _, act, mu, task, src, _ = CASES[name]
         df = df1 if src == "fig1" else None
         ref = ref1 if (task == "tracking" and src == "fig1") else None
@@ -52,9 +59,7 @@ def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, cases=None,
     path = os.path.join(out, "best_known.json")
     best = {"runs": {"lbfgs_iter": lbfgs_iter, "ilqr_iter": ilqr_iter, "dy_iter": dy_iter},
             "cases": {}}
-    for name, src, disc in _problems(results, recs):
-        if cases is not None and name not in cases:
-            continue
+    for name, src, disc in _problems(results, recs, CASE_NAMES if cases is None else cases):
         u = np.ascontiguousarray(recs[name]["u"], float)
         start = float(disc.cost(u))
         stored = results["cases"][name]["final_cost"]
@@ -113,9 +118,8 @@ def speed(out="results", case="fig1", dy_iter=2400, lbfgs_iter=1500, holds=(16, 
     the stored Fig. 1 (so ``results`` must exist); the stored chain's history is in
     ``trajectories.npz``.
     """
-    from ..controls import coarse_to_fine
     results, recs = load(out)
-    disc = dict((n, d) for n, _, d in _problems(results, recs))[case]
+    (_, _, disc), = _problems(results, recs, (case,))
     u0 = np.zeros((N, 2))
     runs = {}
     solvers = (
@@ -145,7 +149,6 @@ def coarse_study(out="results", holds=(16, 4, 1), max_iter=3000, ftol=1e-4, wind
     """Every converged case from ``u = 0`` by coarse-to-fine L-BFGS-B, each stage with the
     converged runs' own ``ftol``/``window`` test, against the stored chain
     (``coarse_to_fine.json``)."""
-    from ..controls import coarse_to_fine
     results, recs = load(out)
     rows = {"holds": list(holds), "ftol": ftol, "window": window, "cases": {}}
     for name, _, disc in _problems(results, recs):
