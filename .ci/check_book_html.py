@@ -163,9 +163,9 @@ def chapters():
 
 
 def package_claims():
-    """The package's judgement of the claims on results/results.json (bptt.reproduce
+    """The package's judgement of the claims on results/results.json (bptt.study.paper
     since the package split, bptt.paper before it)."""
-    for name, attr in (("bptt.reproduce", "judge_claims"), ("bptt.reproduce.claims", "claims"),
+    for name, attr in (("bptt.study.paper", "judge_claims"), ("bptt.study.paper.claims", "claims"),
                        ("bptt.paper", "claims")):
         try:
             fn = getattr(importlib.import_module(name), attr, None)
@@ -174,7 +174,7 @@ def package_claims():
         if callable(fn):
             results = json.loads((ROOT / "results" / "results.json").read_text(encoding="utf-8"))
             return fn(results), f"{name}.{attr}"
-    raise SystemExit("check_book_html: no judge_claims()/claims() in bptt.reproduce or bptt.paper")
+    raise SystemExit("check_book_html: no judge_claims()/claims() in bptt.study.paper or bptt.paper")
 
 
 def check_claims(page):

@@ -20,7 +20,8 @@ Trajectory, NonFiniteError, ParamLayout
     One forward pass; the error for NaN/inf; named fields of a parameter array.
 
 Subpackages (imported on first use): ``bptt.vehicle`` (the 10-DOF vehicle of
-Sec. V.A), ``bptt.reproduce`` (the paper's Sec. V), ``bptt.examples``
+Sec. V.A), ``bptt.study`` (the study layer: the paper's Sec. V and
+studies beyond it), ``bptt.examples``
 (benchmark problems with known optima); modules ``bptt.directions`` and
 ``bptt.steps`` hold the optimiser's parts; ``bptt.controls`` holds controls over blocks
 of steps (``HeldControls``, ``coarse_to_fine``, beyond the paper).
@@ -40,7 +41,7 @@ __version__ = "0.1.0"
 
 def __getattr__(name):
     # heavy subpackages load lazily so that `import bptt` stays fast
-    if name in ("vehicle", "reproduce", "examples", "gradient", "directions", "steps", "layout",
+    if name in ("vehicle", "examples", "gradient", "directions", "steps", "layout",
                 "ilqr", "lbfgsb", "controls"):
         import importlib
         return importlib.import_module(f".{name}", __name__)

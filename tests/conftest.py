@@ -28,7 +28,7 @@ from numba import njit  # noqa: E402
 
 import bptt  # noqa: E402
 from bptt import examples  # noqa: E402
-from bptt.book import fd_gradient, max_rel  # noqa: E402,F401  (shared by the tests)
+from bptt.study.book import fd_gradient, max_rel  # noqa: E402,F401  (shared by the tests)
 
 # ---------------------------------------------------------------- nonlinear problem
 NL_X0 = np.array([1.0, 0.0, 0.2])

@@ -8,7 +8,7 @@ import pytest
 PKG = pathlib.Path(__file__).resolve().parents[1] / "bptt"
 SOLVER = ["problem", "adams", "discrete", "gradient", "optimize", "directions", "steps",
           "result", "lbfgsb", "ilqr", "_ilqr_kernels", "_kernels", "_signatures", "layout",
-          "examples", "book", "controls"]
+          "examples", "differences", "controls"]
 
 
 def _modules():
@@ -32,7 +32,7 @@ def test_solver_imports_nothing_of_vehicle_or_reproduce(name):
         pytest.fail(f"solver module {name}.py is missing")
     for mod, names in _imported(ast.parse(path.read_text())):
         words = mod.replace(".", " ").split() + names
-        assert "vehicle" not in words and "reproduce" not in words, (name, mod, names)
+        assert "vehicle" not in words and "study" not in words, (name, mod, names)
 
 
 def test_no_private_names_across_modules():

@@ -1,4 +1,4 @@
-"""bptt.compare_casadi: the chapter-8 code path with and without CasADi.
+"""bptt.study.compare.casadi: the chapter-8 code path with and without CasADi.
 
 References: the textbook discrete Riccati recursion for the Euler LQ optimum
 (tests/test_ilqr.py), and CasADi's own evaluation of the same Euler sums.
@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from bptt import compare_casadi as C
+from bptt.study.compare import casadi as C
 from bptt import discretize
 from conftest import make_lq
 from test_ilqr import _riccati_controls

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import bptt
-from bptt.book import fd_gradient, quadratic_hessian
+from bptt.study.book import fd_gradient, quadratic_hessian
 from bptt.controls import HeldControls, coarse_to_fine
 from conftest import make_lq, test_control
 

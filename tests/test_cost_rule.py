@@ -7,7 +7,7 @@ import pytest
 import bptt
 from bptt import examples as ex
 from bptt.adams import cost_weights, gregory_fractions, tail_weights
-from bptt.book import fd_gradient, quadratic_hessian
+from bptt.study.book import fd_gradient, quadratic_hessian
 from conftest import make_lq, ode_exact, test_control
 
 

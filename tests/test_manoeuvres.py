@@ -5,8 +5,8 @@ import pytest
 
 import bptt
 from bptt import vehicle
-from bptt.reproduce import claims
-from bptt.reproduce import manoeuvres as M
+from bptt.study.paper import claims
+from bptt.study.manoeuvres import lane_change as M
 from bptt.vehicle import layout as L
 
 TF, TAU = 1.5, 0.003
@@ -243,7 +243,7 @@ def test_steer_signals_give_the_car_its_lagged_command():
 
 
 def test_stalled_window_and_last_drop():
-    from bptt.reproduce.runner import last_drop
+    from bptt.study.paper.runner import last_drop
     from bptt.result import Record
     costs = [10.0, 5.0, 4.0, 3.99, 3.985, 3.984]
     rec = Record(np.zeros(1), costs[0], 1.0)
@@ -260,7 +260,7 @@ def test_stalled_window_and_last_drop():
 def test_setting_without_driver_lag_is_the_papers_driver():
     """Setting(driver_lag=False): the 18-state car whose front angle is u[0] at once (1 unit =
     1 deg) and cost (40) without the rate term; the default lags it, s(i) = c (1 - (1 - tau/T)^i)."""
-    from bptt.reproduce.cases import N as NC, TAU as TC, Setting, build, record
+    from bptt.study.case import N as NC, TAU as TC, Setting, build, record
     man = M.DoubleLaneChange()
     u = np.zeros((NC, 2))
     u[:, 0] = 2.0

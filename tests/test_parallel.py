@@ -18,8 +18,8 @@ from numba import njit
 
 import bptt
 from bptt import _kernels
-from bptt.reproduce import manoeuvres as M
-from bptt.reproduce.cases import Setting, build
+from bptt.study.manoeuvres import lane_change as M
+from bptt.study.case import Setting, build
 from conftest import make_nonlinear, nl_jacobian, test_control
 from test_gradient import NL_DERIVATIVES
 
@@ -192,7 +192,7 @@ def _central(fn, z, h=1e-6):
 
 @pytest.mark.parametrize("lag", [False, True])
 def test_manoeuvre_derivatives_match_central_differences(lag):
-    """Each derivative callable of bptt.reproduce.manoeuvres against central differences of
+    """Each derivative callable of bptt.study.manoeuvres against central differences of
     its function, at random states around the manoeuvre (X across the reference's centre,
     where the corridor's slope changes sign)."""
     d, _ = _vehicle("forward", actuators="driver" if lag else "ARS+TVD")

@@ -462,7 +462,7 @@ def test_vehicle_adams_step_warning_matches_a_run():
 def test_step_stability_agrees_with_euler_disc():
     """For Euler the AB recursion is x(i+1) = (1 + tau lambda) x(i): the check must say
     stable exactly when every decaying mode has |1 + tau lambda| <= 2^(1/N)."""
-    from bptt.book import fd_jacobian
+    from bptt.study.book import fd_jacobian
     x0 = v.initial_state(15.0)
     p = v.make_params(None, 3.0, 0.003)
     lam = np.linalg.eigvals(fd_jacobian(v.rhs10, x0, np.zeros(2), 0.0, p)[:, :18])

@@ -239,7 +239,7 @@ def _vehicle_problem(actuators, mu, task, jacobian):
     from bptt.vehicle import initial_state, make_params, rhs10
     from bptt.vehicle.jacobian import jac10
     try:
-        from bptt.reproduce.manoeuvres import DoubleLaneChange, vehicle_problem
+        from bptt.study.manoeuvres import DoubleLaneChange, vehicle_problem
     except ImportError:                                   # pragma: no cover
         from bptt.manoeuvres import DoubleLaneChange, vehicle_problem
     man = DoubleLaneChange()

@@ -86,7 +86,7 @@ def make_problem(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0,
 
     Extra keyword arguments (running_cost, terminal_cost, ...) go to the Problem.
     Returns the :class:`bptt.Problem` (``N = round(tf / dt)`` steps, as ``vehicle_problem``
-    of :mod:`bptt.reproduce.manoeuvres` it returns the problem alone).
+    of :mod:`bptt.study.manoeuvres` it returns the problem alone).
     """
     import bptt
     vp = VehicleParams() if params is None else params
@@ -153,7 +153,7 @@ def step_stability(x, u, t, p, dt: float, order: int = 1, model: str = "10dof",
     (largest ``|zeta|``) and ``dt_max`` (about the largest stable step there).
     """
     from ..adams import adams_bashforth_coefficients
-    from ..book import fd_jacobian
+    from ..differences import fd_jacobian
     fn = {"10dof": rhs10, "7dof": rhs7}[model]
     a = adams_bashforth_coefficients(order)
     x = np.atleast_2d(np.asarray(x, dtype=float))

@@ -1,9 +1,9 @@
 """bptt against CasADi + IPOPT on identical discrete problems (beyond the paper).
 
-    python -m bptt.compare_casadi                       # chain, parallel reactions
-    python -m bptt.compare_casadi --problem all         # + catalyst mixing, Euler LQ
-    python -m bptt.compare_casadi --problem chain --repeats 5
-    python -m bptt.compare_casadi --ipopt single:exact multiple:limited-memory
+    python -m bptt.study.compare.casadi                       # chain, parallel reactions
+    python -m bptt.study.compare.casadi --problem all         # + catalyst mixing, Euler LQ
+    python -m bptt.study.compare.casadi --problem chain --repeats 5
+    python -m bptt.study.compare.casadi --ipopt single:exact multiple:limited-memory
 
 What is compared
 ----------------
@@ -136,7 +136,7 @@ def _lq_casadi(ca):
 
 
 def _bptt_problem(name):
-    from . import examples
+    from ... import examples
     if name == "parallel_reactions":
         return examples.parallel_reactions(u_max=5.0, weight=1e3), 1.0
     if name == "chain":
@@ -157,7 +157,7 @@ PROBLEMS = {
     "catalyst": (_catalyst_casadi, 1000, "ddp"),       # bang-singular-bang
     "lq": (_lq_casadi, 2000, "ilqr"),                  # one Newton step is exact
 }
-#: what ``python -m bptt.compare_casadi`` runs by default (issue 11's two problems)
+#: what ``python -m bptt.study.compare.casadi`` runs by default (issue 11's two problems)
 DEFAULT = ("chain", "parallel_reactions")
 
 
@@ -184,7 +184,7 @@ def check_costs(name, N, u0=None):
     """Relative difference of the CasADi and bptt costs at a control (the initial guess)."""
     import casadi as ca
 
-    from .discrete import discretize
+    from ...discrete import discretize
     pr, uc = _bptt_problem(name)
     d = discretize(pr, N, order=1)
     u0 = np.full((N, pr.n_u), uc) if u0 is None else u0
@@ -305,8 +305,8 @@ def trace_bptt(disc, u0, method, target=-np.inf, max_iter=3000):
     (the solver's count, rejected steps included) at the start and after every
     accepted step, plus ``final_cost``, ``status`` and the final ``u`` and ``states``.
     """
-    from .ilqr import ddp, ilqr
-    from .optimize import minimize
+    from ...ilqr import ddp, ilqr
+    from ...optimize import minimize
     times, costs, its = [0.0], [float(disc.cost(u0))], [0]
     ts = time.perf_counter()
 
@@ -365,8 +365,8 @@ def run_ipopt(disc, solve, u0, target=-np.inf):
 def compare(name, N=None, repeats=3, rtol=1e-6, ipopt=("multiple:exact",),
             bptt_methods=None, max_iter=3000, out=print):
     """Time every method on problem ``name`` to ``rtol`` of the best cost; returns the rows."""
-    from .discrete import discretize
-    from .ilqr import ddp, ilqr
+    from ...discrete import discretize
+    from ...ilqr import ddp, ilqr
     pr, uc = _bptt_problem(name)
     N = N or PROBLEMS[name][1]
     d = discretize(pr, N, order=1, threads=1)
@@ -481,7 +481,7 @@ def study(name, N=None, ipopt=IPOPT_ALL, bptt_methods=BPTT_METHODS, rtol=1e-6, m
     initial guess), J0_casadi (None without CasADi), J_best, runs (label -> trace of
     :func:`trace_bptt`/:func:`trace_ipopt`), setup (label -> CasADi set-up s), missing.
     """
-    from .discrete import discretize
+    from ...discrete import discretize
     pr, uc = _bptt_problem(name)
     N = N or PROBLEMS[name][1]
     d = discretize(pr, N, order=1, threads=1)
@@ -590,7 +590,7 @@ def vehicle_study(budget=None, rel=5e-3, best_known=None, fig2_base=None, thread
 
     Fig. 1 (ideal driver, mu = 1) from ``u = 0``; Fig. 2 (ARS + TVD, mu = 0.6)
     replays a Fig. 1 front steering and tracks its reached path, as
-    :mod:`bptt.reproduce.runner` does: ``fig2_base = (delta_f, {"t", "X", "Y"})``
+    :mod:`bptt.study.paper.runner` does: ``fig2_base = (delta_f, {"t", "X", "Y"})``
     (e.g. the stored converged run, to which ``best_known`` refers), or by
     default those of the lowest-cost Fig. 1 run here. Every method starts from
     ``u = 0`` and runs its ``budget`` of iterations (iLQR stops sooner when it
@@ -598,7 +598,7 @@ def vehicle_study(budget=None, rel=5e-3, best_known=None, fig2_base=None, thread
     ``best_known[case]`` if lower). Returns
     ``{case: {"runs": traces, "J_best": float, "rel": rel}}``.
     """
-    from .reproduce.cases import N, Setting, build, record
+    from ..case import N, Setting, build, record
     budget = {**VEHICLE_BUDGET, **(budget or {})}
     best_known = best_known or {}
     s = Setting()
@@ -651,7 +651,7 @@ def vehicle_rows(vs):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m bptt.compare_casadi",
+    ap = argparse.ArgumentParser(prog="python -m bptt.study.compare.casadi",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--problem", choices=sorted(PROBLEMS) + ["default", "all"],
                     default="default")

@@ -17,10 +17,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba import njit
 
-from .. import vehicle
-from ..layout import ParamLayout
-from ..problem import Problem
-from ..vehicle import IPHI, IX, IY, ground_velocity10, jac10, params_end, rhs10
+from ... import vehicle
+from ...layout import ParamLayout
+from ...problem import Problem
+from ...vehicle import IPHI, IX, IY, ground_velocity10, jac10, params_end, rhs10
 
 __all__ = ["DoubleLaneChange", "reference_Y", "tracking_cost", "roll_cost",
            "control_bounds", "corridor_and_bounds", "exit_conditions", "vehicle_problem",

@@ -8,9 +8,9 @@ import time
 import numba
 import numpy as np
 
-from ..discrete import discretize
-from ..optimize import minimize
-from .cases import TF, N, Setting, build
+from ...discrete import discretize
+from ...optimize import minimize
+from ..case import TF, N, Setting, build
 from .runner import load
 
 __all__ = ["vehicle_problem_for_bench", "paper_case", "jacobian_comparison"]

@@ -4,7 +4,7 @@ Setting as in the paper: t_f = 6 s, tau = 3 ms (N = 2000), first-order Adams;
 exact Jacobians (``bptt.vehicle.jac10`` and the manoeuvre's exact cost row, evaluated
 in parallel over the time steps; the paper used forward differences,
 ``Setting(jacobian="forward")``). Manoeuvre choices are documented in
-:class:`bptt.reproduce.manoeuvres.DoubleLaneChange`.
+:class:`bptt.study.manoeuvres.DoubleLaneChange`.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ class Setting:
     ``jacobian`` and ``threads`` are those of :func:`bptt.discretize` (threads of the
     parallel Jacobians; None: numba's thread count; results are bitwise the same).
     ``driver_lag``: the driver steers through the lag and rate cost of chapter 6
-    (:func:`~bptt.reproduce.manoeuvres.driver_rhs`); False: the paper's driver, whose
+    (:func:`~bptt.study.manoeuvres.driver_rhs`); False: the paper's driver, whose
     ``u[0]`` is the front road-wheel angle itself and whose cost is (40) alone."""
 
     def __init__(self, iterations=400, beta_max=1.0, manoeuvre=None, vehicle_params=None,

@@ -2,7 +2,7 @@
 
 A record holds at least ``t, X, Y, U, r, phi, beta, ay, delta_f, delta_r, dT``
 in SI units (angles in rad, ``dT`` in N m), as produced by
-:func:`bptt.reproduce.cases.record`. The functions only draw; nothing is computed here
+:func:`bptt.study.case.record`. The functions only draw; nothing is computed here
 that the records do not hold.
 """
 
@@ -164,8 +164,8 @@ def save_figures(out="results"):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .cases import CASES
-    from .manoeuvres import DoubleLaneChange
+    from ..case import CASES
+    from ..manoeuvres import DoubleLaneChange
     from .runner import load
     results, R = load(out)
     man = DoubleLaneChange(**results["setting"]["manoeuvre"])

@@ -11,8 +11,8 @@ wall time), ``trajectories.npz`` (the records the figures are drawn from) and
 Setting as in the paper: t_f = 6 s, tau = 3 ms (N = 2000), first-order Adams,
 Dai–Yuan CG with SuperSAB for the budgeted runs; exact Jacobians (the paper:
 forward differences). Every case also runs to convergence (:func:`run`); the
-best cost known per case comes from :mod:`bptt.reproduce.best`. Manoeuvre
-choices are documented in :class:`bptt.reproduce.manoeuvres.DoubleLaneChange`.
+best cost known per case comes from :mod:`bptt.study.paper.best`. Manoeuvre
+choices are documented in :class:`bptt.study.manoeuvres.DoubleLaneChange`.
 """
 
 from __future__ import annotations
@@ -25,9 +25,9 @@ import time
 import numpy as np
 
 from ..book import best_constant_eta
-from ..discrete import NonFiniteError, discretize
-from ..optimize import minimize
-from .cases import CASES, N, TAU, TF, Setting, build, passive, record
+from ...discrete import NonFiniteError, discretize
+from ...optimize import minimize
+from ..case import CASES, N, TAU, TF, Setting, build, passive, record
 from .claims import convergence_summary, corridor_metrics, metrics
 
 __all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "steer_rate", "adams_order_accuracy", "lq_benchmark", "main"]
@@ -148,7 +148,7 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
 
     The convergence study repeats the budgeted Fig. 1 with the other cap (1.2,
     the paper's faster one) and with plain gradient descent at a constant rate.
-    If ``out/best_known.json`` (:mod:`bptt.reproduce.best`) holds the best costs
+    If ``out/best_known.json`` (:mod:`bptt.study.paper.best`) holds the best costs
     found for the same problems, each case gets ``best_known_cost`` and ``gap``.
     """
     os.makedirs(out, exist_ok=True)
@@ -239,7 +239,7 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
 
 def add_best_known(results, out):
     """Gap of every budgeted and converged case to the best cost found for the same
-    discrete problem (``out/best_known.json``, written by :mod:`bptt.reproduce.best`);
+    discrete problem (``out/best_known.json``, written by :mod:`bptt.study.paper.best`);
     a file recorded from other converged runs (different start costs) is ignored."""
     path = os.path.join(out, "best_known.json")
     if not os.path.exists(path):
@@ -262,7 +262,7 @@ def add_best_known(results, out):
 
 def lq_benchmark():
     """The 2-state LQ problem of the Adams-order check (claim 7) and of chapter 7."""
-    from .. import examples as ex
+    from ... import examples as ex
     return ex.linear_quadratic([[0.0, 1.0], [-1.0, 0.5]], [[0.0], [1.0]], np.diag([1.0, 0.5]),
                                [[0.2]], np.diag([2.0, 1.0]), x0=[1.0, -0.5], tf=1.0)
 
@@ -290,7 +290,7 @@ def adams_order_accuracy(orders=(1, 2, 3, 4, 5, 6), N_lq=50, N_pr=100, rules=("a
     a negative penalty integral, a run that overflowed) is listed as
     ``unbounded`` instead of given an error.
     """
-    from .. import examples as ex
+    from ... import examples as ex
     lq = lq_benchmark()
     J_lq = ex.lq_continuous_optimum(lq)
     pr = ex.parallel_reactions(weight=1e3)

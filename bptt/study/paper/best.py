@@ -1,9 +1,9 @@
-"""The best cost the package finds for each converged case of :mod:`bptt.reproduce.runner`.
+"""The best cost the package finds for each converged case of :mod:`bptt.study.paper.runner`.
 
-    python -m bptt.reproduce.best --out results/           # best known cost per case
-    python -m bptt.reproduce.best --speed --out results/   # Figs. 1, 2 from u = 0, three ways
-    python -m bptt.reproduce.best --coarse --out results/  # every case, coarse-to-fine
-    python -m bptt.reproduce.best --formulation --out results/   # chapter 6's driver and sigma
+    python -m bptt.study.paper.best --out results/           # best known cost per case
+    python -m bptt.study.paper.best --speed --out results/   # Figs. 1, 2 from u = 0, three ways
+    python -m bptt.study.paper.best --coarse --out results/  # every case, coarse-to-fine
+    python -m bptt.study.paper.best --formulation --out results/   # chapter 6's driver and sigma
 
 Reads ``results.json`` and ``trajectories.npz`` of a converged run, rebuilds the
 same discrete problems (Figs. 2–5 and 7 with the stored Fig. 1 steering and
@@ -25,9 +25,9 @@ import time
 
 import numpy as np
 
-from ..controls import coarse_to_fine
-from ..optimize import minimize
-from .cases import CASES, N, TAU, Setting, build, record
+from ...controls import coarse_to_fine
+from ...optimize import minimize
+from ..case import CASES, N, TAU, Setting, build, record
 from .claims import metrics
 from .runner import add_best_known, load, steer_rate
 
@@ -40,7 +40,7 @@ CASE_NAMES = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7")
 
 def _problems(results, recs, names=CASE_NAMES):
     """``(name, source of the steering, Discretization)`` of the stored converged cases
-    ``names``, rebuilt as :func:`bptt.reproduce.runner.run` built them."""
+    ``names``, rebuilt as :func:`bptt.study.paper.runner.run` built them."""
     st = results["setting"]
     s = Setting(iterations=st["iterations"], beta_max=st["beta_max"])
     df1 = recs["fig1"]["delta_f"][:N].copy()
@@ -239,7 +239,7 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m bptt.reproduce.best",
+    ap = argparse.ArgumentParser(prog="python -m bptt.study.paper.best",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="results")
     ap.add_argument("--lbfgs-iter", type=int, default=1500)

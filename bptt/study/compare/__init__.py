@@ -1,0 +1,1 @@
+"""Comparisons with other tools: :mod:`~bptt.study.compare.casadi` (chapter 8, CasADi + IPOPT)."""
