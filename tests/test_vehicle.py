@@ -20,7 +20,7 @@ HOLD = VP.replace(speed_hold_gain=3000.0)     # "driver" holding 22 m/s
     ("Izz", 0.0, "Izz must be > 0"),
     ("k_arb_front", -1.0, "k_arb_front must be >= 0"),
     ("a_s", 3.0, "a_s must be < wheelbase"),
-    ("Ixz", 1e4, "Ixz must satisfy"),
+    ("Ixz", 1500.0, "Ixz must satisfy"),
     ("R_wheel", float("nan"), "R_wheel must be a finite number"),
     # physically meaningful bounds (issue 8): a 10 kg body passed "> 0" and blew up
     ("m_s", 10.0, r"m_s must be in \[300, 4000\] kg for a passenger car, got 10"),
@@ -323,3 +323,108 @@ def test_dai_yuan_reduces_tracking_cost():
     res = bptt.minimize(disc, u0, method="dai-yuan", step="supersab", max_iter=20)
     assert res.cost == pytest.approx(disc.cost(res.u), rel=1e-12)   # reported = recomputed
     assert res.cost < 0.5 * disc.cost(u0)
+
+
+# ------------------------------------------------------------------ input checks
+def _numeric_fields():
+    from dataclasses import fields
+    return [f.name for f in fields(v.VehicleParams)
+            if f.name not in ("tyre", "mirror_right_tyres")]
+
+
+def test_every_parameter_has_a_range_and_it_is_enforced():
+    """No parameter is accepted on a sign check alone: each numeric field has a declared
+    range, the defaults lie inside it, and a value just outside either end is refused by
+    an error that names the field."""
+    from bptt.vehicle.params import NUMERICAL_RANGES, PHYSICAL_RANGES
+    ranges = {**PHYSICAL_RANGES, **NUMERICAL_RANGES}
+    assert sorted(ranges) == sorted(_numeric_fields())
+    for name, (lo, hi, _) in ranges.items():
+        assert lo <= getattr(VP, name) <= hi, name
+        for bad in (lo - 0.01 * (hi - lo), hi + 0.01 * (hi - lo)):
+            with pytest.raises(ValueError, match=rf"^{name} (must|=)"):
+                VP.replace(**{name: bad})
+
+
+def test_drive_torque_bounded_by_traction_and_not_negative():
+    """drive_torque = 1e5 N m used to be accepted (the car ended at -18 m/s)."""
+    R, Fz_rear = VP.R_wheel, 2.0 * VP.static_loads()[1]
+    limit = 1.5 * Fz_rear * R                                 # mu_max x rear load x radius
+    with pytest.raises(ValueError, match=r"drive_torque must be in \[0, 20000\] N m"):
+        VP.replace(drive_torque=1e5)
+    with pytest.raises(ValueError, match=rf"drive_torque must be <= {limit:.4g} N m, the most "
+                                         r"the rear tyres pass to the road"):
+        VP.replace(drive_torque=1.01 * limit)
+    with pytest.raises(ValueError, match=r"drive_torque must be in \[0, .*no brakes.*got -10"):
+        VP.replace(drive_torque=-10.0)
+    assert VP.replace(drive_torque=0.99 * limit).drive_torque == 0.99 * limit
+
+
+@pytest.mark.parametrize("coeffs,name,valid", [
+    (dict(PEY1=5.0), "PEY1", r"<= 0.9234"),            # 1 / (1 + |PEY3|), PEY3 = -0.083
+    (dict(PEX1=0.9, PEX4=0.5), "PEX1", r"<= 0.6667"),  # 1 / (1 + PEX4)
+    (dict(PEX1=-1.0, PEX4=3.0), "PEX1", r"in \[-0.5, 0.25\]"),   # 1/(1-3) .. 1/(1+3)
+    (dict(REY1=1.5), "REY1", r"<= 1"),
+])
+def test_tyre_curvature_above_one_is_refused_not_clamped(coeffs, name, valid):
+    """The tyre clamps E <= 1 (the MF 5.2 rule); a coefficient that puts E above 1 at the
+    nominal load used to be clamped silently (PEY1 = 5 behaved as PEY1 = 1)."""
+    with pytest.raises(ValueError, match=rf"^tyre coefficient {name} = .* curvature factor "
+                                         rf"E = .* > 1 at the nominal load .*must be {valid}"):
+        v.TyreMF52(**coeffs)
+    v.TyreMF52(**{**coeffs, name: 0.99 * (1.0 / (1.0 + abs(coeffs.get("PEY3", 0.083)))
+                                          if name == "PEY1" else 0.2)})
+    for tyre in (v.TYRE_SET_A, v.TYRE_SET_B):
+        assert VP.replace(tyre=tyre).tyre is tyre
+
+
+def _wheel_chatter(x, dt):
+    return np.abs(np.diff(x[:, L.IOM_FL:L.IOM_RR + 1], 2, axis=0)).max() / dt ** 2
+
+
+def test_step_warning_on_the_optimiser_path():
+    """make_problem(dt = 3 ms) discretised with AB2 gave no warning (only simulate warned)
+    while the wheel speeds chatter ~100x more than with Euler. make_problem checks the step
+    for the order it will be discretised with; the runs confirm the verdicts (measured:
+    chatter ratio 103 to Euler at 3 ms, AB2 at 1.5 ms below Euler)."""
+    steer = lambda t: np.radians(2.0) * np.sin(np.pi * t / 3.0)   # noqa: E731
+    with pytest.warns(StepStabilityWarning, match=r"dt = 3 ms is beyond the stability limit "
+                                                  r"of Adams-Bashforth order 2"):
+        prob = v.make_problem(steer, tf=6.0, dt=0.003, order=2)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StepStabilityWarning)
+        v.make_problem(steer, tf=6.0, dt=0.003, order=1)
+        fine = v.make_problem(steer, tf=6.0, dt=0.0015, order=2)
+    u = np.zeros((2000, 2))
+    ab2 = _wheel_chatter(bptt.discretize(prob, 2000, order=2).simulate(u), 0.003)
+    euler = _wheel_chatter(bptt.discretize(prob, 2000, order=1).simulate(u), 0.003)
+    small = _wheel_chatter(bptt.discretize(fine, 4000, order=2).simulate(np.zeros((4000, 2))),
+                           0.0015)
+    assert ab2 > 50 * euler and ab2 > 50 * small
+    # the same check for a study that builds its own problem
+    s = v.check_step_size(0.003, 2, delta_f=steer, warn=False)
+    assert not s.stable and 0.002 < s.dt_max < 0.003
+    assert v.check_step_size(0.003, 1, delta_f=steer, warn=False).stable
+
+
+def test_simulate_refuses_an_oversized_run_before_any_work(monkeypatch):
+    """simulate(steer, tf=1e6) used to call the steering function 3.3e8 times in Python
+    (about 30 min) before any memory check."""
+    from bptt.vehicle import sim
+    calls = []
+
+    def steer(t):
+        calls.append(t)
+        return 0.0
+    monkeypatch.setattr(sim, "available_memory", lambda: 2 ** 30)
+    N = 333_333_333
+    with pytest.raises(MemoryError, match=rf"^tf = 1e\+06 s at dt = 0.003 s is N = {N} steps, "
+                                          r"which need .* GiB \(\d+ bytes\) for the run, more "
+                                          r"than the 1 GiB of memory available"):
+        v.simulate(steer, tf=1e6)
+    with pytest.raises(MemoryError, match=rf"N = {N} steps"):
+        v.make_problem(steer, tf=1e6)
+    with pytest.raises(MemoryError, match=rf"N = {N} steps"):
+        v.make_params(steer, tf=1e6)
+    assert calls == []

@@ -17,7 +17,10 @@ ground_velocity10(x, p)
     inertial ``(dX/dt, dY/dt)`` of the 10-DOF model (for final conditions).
 params_end(p)
     index just past the vehicle part of ``p``, where a problem may append its own block.
-initial_state(U0), initial_state7(U0), make_params(...), make_problem(...)
+initial_state(U0), initial_state7(U0), make_params(...), make_problem(..., order=1)
+    (``order``: the Adams order it will be discretised with; the step is checked for it)
+check_step_size(dt, order, U0=, mu=, actuators=, params=, model=, delta_f=)
+    the step-stability check of make_problem, for studies that build their own problem.
 simulate(delta_f, tf=6.0, dt=0.003, mu=1.0, U0=22.0, actuators="none", controls=None,
          params=None)
 """
@@ -33,8 +36,9 @@ from .model7 import outputs7, rhs7
 from .model10 import ground_velocity10, outputs10, rhs10
 from .params import (ACTUATOR_CONFIGS, TYRE_SET_A, TYRE_SET_B, TyreMF52, VehicleParams,
                      actuator_flags)
-from .sim import (StepStabilityWarning, delta_f_samples, initial_state, initial_state7, make_params, make_problem,
-                  simulate, step_stability, trajectory_outputs)
+from .sim import (StepStabilityWarning, check_step_size, delta_f_samples, initial_state,
+                  initial_state7, make_params, make_problem, simulate, step_stability,
+                  trajectory_outputs)
 from .tyre import cornering_stiffness, mf52, tyre_forces
 
 CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
@@ -42,7 +46,7 @@ CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
 __all__ = [
     "rhs10", "rhs7", "jac10", "jac7", "outputs10", "outputs7", "ground_velocity10", "params_end", "VehicleParams", "TyreMF52", "TYRE_SET_A",
     "TYRE_SET_B", "ACTUATOR_CONFIGS", "actuator_flags", "initial_state", "initial_state7",
-    "make_params", "make_problem", "simulate", "step_stability", "StepStabilityWarning", "trajectory_outputs", "delta_f_samples",
+    "make_params", "make_problem", "simulate", "step_stability", "check_step_size", "StepStabilityWarning", "trajectory_outputs", "delta_f_samples",
     "tyre_forces", "mf52", "cornering_stiffness", "axle_cornering_stiffness",
     "understeer_gradient", "steady_gains", "delta_f_at", "diff_transfer", "layout",
     "STATE_NAMES", "STATE_UNITS", "STATE_NAMES_7", "OUTPUT_NAMES", "CONTROL_NAMES",

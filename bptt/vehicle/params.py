@@ -22,7 +22,8 @@ import numpy as np
 from . import layout as L
 
 __all__ = ["TyreMF52", "VehicleParams", "TYRE_SET_A", "TYRE_SET_B", "ACTUATOR_CONFIGS",
-           "actuator_flags", "check_mu", "check_U0", "PHYSICAL_RANGES", "DERIVED_RANGES"]
+           "actuator_flags", "check_mu", "check_U0", "PHYSICAL_RANGES", "NUMERICAL_RANGES",
+           "DERIVED_RANGES"]
 
 
 def _f(value, source):
@@ -94,6 +95,23 @@ class TyreMF52:
         for n in L.TYRE_COEFFS:
             if not np.isfinite(getattr(self, n)):
                 raise ValueError(f"tyre coefficient {n} must be finite, got {getattr(self, n)}")
+        # MF 5.2 curvature factors must be <= 1; the model applies E = min(E, 1) as PAC2002
+        # does, which is meant for loads far from nominal, not for the coefficient itself
+        for n, sign_coeff in (("PEX1", "PEX4"), ("PEY1", "PEY3"), ("REX1", None),
+                              ("REY1", None)):
+            c = getattr(self, n)
+            s = 0.0 if sign_coeff is None else getattr(self, sign_coeff)
+            factors = (1.0 - s, 1.0 + s)          # E = c (1 -+ s) at Fz = FNOMIN
+            E = max(c * f_ for f_ in factors)
+            if E > 1.0:
+                lo = max([1.0 / f_ for f_ in factors if f_ < 0.0], default=-np.inf)
+                hi = min([1.0 / f_ for f_ in factors if f_ > 0.0], default=np.inf)
+                given = f" with {sign_coeff} = {s:g}" if sign_coeff else ""
+                valid = f"<= {hi:.4g}" if lo == -np.inf else f"in [{lo:.4g}, {hi:.4g}]"
+                raise ValueError(
+                    f"tyre coefficient {n} = {c:g}{given} gives a curvature factor E = "
+                    f"{E:.4g} > 1 at the nominal load (MF 5.2 requires E <= 1; the model "
+                    f"would clamp it to 1): {n} must be {valid}")
 
     def to_array(self) -> np.ndarray:
         return L.TYRE.pack({}, source=self)
@@ -165,7 +183,36 @@ PHYSICAL_RANGES = {
     "lambda_ky_front": (0.3, 3.0, ""),
     "lambda_ky_rear": (0.3, 3.0, ""),
     "speed_hold_target": (0.0, 70.0, "m/s"),
+    "Ixx": (20.0, 1e4, "kg m^2"),
+    "Iyy": (50.0, 3e4, "kg m^2"),
+    "Izz": (50.0, 3e4, "kg m^2"),
+    "Ixz": (-2e3, 2e3, "kg m^2"),
+    "a_s": (0.36, 3.6, "m"),
+    "drive_torque": (0.0, 2e4, "N m"),
+    "speed_hold_gain": (0.0, 1e4, "N m s/m"),
 }
+#: why a range is what it is, where the bound alone does not say it
+_RANGE_REASONS = {
+    "drive_torque": " (a constant torque on the rear axle; a negative one would brake the "
+                    "rear wheels only, and the model has no brakes: it would stop the car "
+                    "and then drive it backwards)",
+}
+#: numerical choices (control scalings and smoothing widths of chapter 5), closed
+#: intervals: outside them the model is either not smooth enough for the exact
+#: Jacobian and the explicit integrators, or visibly different from the rule it smooths.
+NUMERICAL_RANGES = {
+    "scale_delta_r": (1e-4, 1.0, "rad per control unit"),
+    "scale_dT": (1.0, 1e4, "N m per control unit"),
+    "scale_delta_f": (1e-4, 1.0, "rad per control unit"),
+    "v_eps": (0.01, 5.0, "m/s"),
+    "omega_rr_eps": (0.01, 10.0, "rad/s"),
+    "Fz_eps": (1.0, 1e3, "N"),
+    "omega_gate_eps": (0.1, 20.0, "rad/s"),
+    "dT_split_eps": (0.1, 100.0, "N m"),
+}
+#: largest road friction the models accept; it bounds the drive torque the rear tyres
+#: can pass to the road (below)
+MU_MAX = 1.5
 #: derived quantities of a passenger car: name -> (lo, hi, meaning). Each bounds a mode
 #: of the model: ride frequency and damping (heave/pitch), the dynamic indices
 #: k^2 / (a b) of pitch and yaw (about 1 for cars), the roll radius of gyration per
@@ -183,7 +230,7 @@ DERIVED_RANGES = {
     "stability_factor": (1.0, 3.0, "mean track / (2 h_s)"),
 }
 #: road friction coefficient accepted by the models (dry asphalt is about 1.0-1.2)
-MU_RANGE = (0.0, 1.5)
+MU_RANGE = (0.0, MU_MAX)
 #: initial speeds the tyre/aero model is meant for, m/s (0 excluded: slips are undefined)
 U0_RANGE = (0.0, 70.0)
 
@@ -308,7 +355,20 @@ class VehicleParams:
             v = getattr(self, n)
             if not lo <= v <= hi:
                 raise ValueError(f"{n} must be in [{lo:g}, {hi:g}]{' ' + unit if unit else ''} "
-                                 f"for a passenger car, got {v:g}")
+                                 f"for a passenger car{_RANGE_REASONS.get(n, '')}, got {v:g}")
+        for n, (lo, hi, unit) in NUMERICAL_RANGES.items():
+            v = getattr(self, n)
+            if not lo <= v <= hi:
+                raise ValueError(f"{n} must be in [{lo:g}, {hi:g}] {unit} (a numerical choice "
+                                 f"of the model, chapter 5), got {v:g}")
+        # beyond the torque the rear tyres can pass to the road the wheels spin up
+        # without bound (a 1e5 N m torque drove the car backwards at 18 m/s)
+        t_max = MU_MAX * 2.0 * self.static_loads()[1] * self.R_wheel
+        if not self.drive_torque <= t_max:
+            raise ValueError(f"drive_torque must be <= {t_max:.4g} N m, the most the rear "
+                             f"tyres pass to the road (mu = {MU_MAX:g} x rear axle load "
+                             f"{2.0 * self.static_loads()[1]:.4g} N x R_wheel "
+                             f"{self.R_wheel:g} m), got {self.drive_torque:g}")
         if not 0.2 * self.wheelbase <= self.a_s <= 0.8 * self.wheelbase:
             raise ValueError(f"a_s must put the sprung CG between 20 % and 80 % of the "
                              f"wheelbase ({self.wheelbase:g} m), got {self.a_s:g}")

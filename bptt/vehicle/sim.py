@@ -11,10 +11,12 @@ from numba import njit
 from . import layout as L
 from .model7 import outputs7, rhs7
 from .model10 import outputs10, rhs10
-from .params import VehicleParams, actuator_flags, check_U0
+from .._checks import available_memory
+from .params import VehicleParams, actuator_flags, check_mu, check_U0
 
 __all__ = ["initial_state", "initial_state7", "make_params", "make_problem", "simulate",
-           "trajectory_outputs", "delta_f_samples", "step_stability", "StepStabilityWarning"]
+           "trajectory_outputs", "delta_f_samples", "step_stability", "check_step_size",
+           "StepStabilityWarning"]
 
 
 class StepStabilityWarning(RuntimeWarning):
@@ -64,8 +66,24 @@ def make_params(delta_f=None, tf: float = 6.0, dt: float = 0.003, mu: float = 1.
     """Parameter array p for a manoeuvre of ``N = round(tf/dt)`` steps."""
     vp = VehicleParams() if params is None else params
     N = _steps(tf, dt)
+    _check_size(N, L.N_STATES, tf, dt)      # before sampling delta_f (a Python loop)
     df = None if delta_f is None else delta_f_samples(delta_f, N, dt)
     return vp.to_array(mu=mu, actuators=actuators, delta_f=df, dt=dt)
+
+
+def _check_size(N, n_x, tf, dt, outputs=False):
+    """MemoryError, with the numbers, if a run of N steps cannot fit in memory: checked
+    before the steering function is sampled or any array is allocated."""
+    # the optimiser's buffers (states, slopes, adjoints, cost, controls, gradient), the
+    # steer samples in p and, for simulate, the derived outputs and the named signals
+    per_step = 3 * n_x + 2 + 4 * 2 + 1 + (2 * L.N_OUTPUTS + n_x if outputs else 0)
+    need = 8 * (N + 1) * per_step
+    avail = available_memory()
+    if avail is not None and need > avail:
+        raise MemoryError(
+            f"tf = {tf:g} s at dt = {dt:g} s is N = {N} steps, which need {need / 2**30:.3g} "
+            f"GiB ({need} bytes) for the run, more than the {avail / 2**30:.3g} GiB of memory "
+            f"available: choose a shorter tf or a larger dt")
 
 
 def _steps(tf, dt):
@@ -81,24 +99,97 @@ def _steps(tf, dt):
 
 def make_problem(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0,
                  U0: float = 22.0, actuators: str = "none", params=None, model: str = "10dof",
-                 **problem_kwargs):
+                 order: int = 1, **problem_kwargs):
     """A :class:`bptt.Problem` for the vehicle with the given steering and configuration.
 
-    Extra keyword arguments (running_cost, terminal_cost, ...) go to the Problem.
+    ``order`` is the Adams–Bashforth order (eq. (15)) the problem will be discretised
+    with (``bptt.discretize(problem, round(tf / dt), order=order)``): the step ``dt`` is
+    checked for it on this car by :func:`check_step_size`, which warns
+    (:class:`StepStabilityWarning`) before any optimisation if it is beyond the stability
+    limit. Extra keyword arguments (running_cost, terminal_cost, ...) go to the Problem.
     Returns the :class:`bptt.Problem` (``N = round(tf / dt)`` steps, as ``vehicle_problem``
     of :mod:`bptt.study.manoeuvres` it returns the problem alone).
     """
-    import bptt
     vp = VehicleParams() if params is None else params
+    prob = _problem(delta_f, tf, dt, mu, U0, actuators, vp, model, **problem_kwargs)
+    check_step_size(dt, order, U0=U0, mu=mu, actuators=actuators, params=vp, model=model,
+                    delta_f=prob.params, steps=_steps(tf, dt))
+    return prob
+
+
+def _problem(delta_f, tf, dt, mu, U0, actuators, vp, model, **problem_kwargs):
+    import bptt
     _steps(tf, dt)                     # checks that tf / dt is a whole number of steps
+    f, x0 = _model(model, U0, vp)
     p = make_params(delta_f, tf, dt, mu, actuators, vp)
-    if model == "10dof":
-        f, x0 = rhs10, initial_state(U0, vp)
-    elif model == "7dof":
-        f, x0 = rhs7, initial_state7(U0, vp)
-    else:
-        raise ValueError(f"model must be '10dof' or '7dof', got {model!r}")
     return bptt.Problem(dynamics=f, x0=x0, tf=tf, n_u=2, params=p, **problem_kwargs)
+
+
+def _model(model, U0, vp):
+    if model == "10dof":
+        return rhs10, initial_state(U0, vp)
+    if model == "7dof":
+        return rhs7, initial_state7(U0, vp)
+    raise ValueError(f"model must be '10dof' or '7dof', got {model!r}")
+
+
+#: the probe manoeuvre of :func:`check_step_size`: a steering ramp over RAMP_T s to
+#: RAMP_AY mu g (kinematic steer times 1.5 for the understeer), held to PROBE_T s
+RAMP_T, RAMP_AY, PROBE_T = 2.0, 0.7, 3.0
+
+
+def check_step_size(dt: float, order: int = 1, *, U0: float = 22.0, mu: float = 1.0,
+                    actuators: str = "none", params: VehicleParams | None = None,
+                    model: str = "10dof", delta_f=None, steps: int = 2000, warn: bool = True):
+    """Is the step ``dt`` stable for Adams–Bashforth ``order`` (eq. (15)) on this car?
+
+    Judged before any run, for the optimiser's path (:func:`make_problem` calls it; a
+    study that builds its own vehicle problem calls it with its ``dt`` and ``order``):
+    :func:`step_stability` (threshold ``|zeta|^steps > 2``) at the rolling start ``x0``
+    and along two passive probe runs with explicit Euler at ``min(dt, 1 ms)`` (linearisation
+    points only), a steering ramp to ``RAMP_AY mu g`` at ``U0`` (cornering loads stiffen
+    the wheel-spin modes: AB2 at 3 ms is stable at the start at 22 m/s but not in a
+    0.4 g turn) and, if ``delta_f`` is given (a parameter array ``p`` of :func:`make_params`
+    or what :func:`make_params` accepts), the car with that front steering.
+    Controls and the trajectory an optimiser will find are unknown here: it can still
+    reach stiffer states (e.g. a TVD at its speed-ratio limit); :func:`simulate` checks
+    the actual run.
+
+    Returns the worst :func:`step_stability` namespace; warns
+    (:class:`StepStabilityWarning`) if it is unstable and ``warn``.
+    """
+    import bptt
+    from ..adams import check_order
+    order = check_order(order)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be > 0, got {dt}")
+    vp = VehicleParams() if params is None else params
+    f, x0 = _model(model, U0, vp)
+    h = min(float(dt), 1e-3)
+    n = int(round(PROBE_T / h))
+    steer = vp.wheelbase * RAMP_AY * check_mu(mu) * vp.g / check_U0(U0) ** 2 * 1.5
+    t = np.arange(n + 1) * h
+    probes = [vp.to_array(mu, actuators, steer * np.minimum(t / RAMP_T, 1.0), h)]
+    if delta_f is not None:
+        if isinstance(delta_f, np.ndarray) and delta_f.size >= L.P_DF0 \
+                and delta_f.size == L.P_DF0 + int(delta_f[L.P_DF_N]):
+            probes.append(delta_f)
+        else:
+            probes.append(make_params(delta_f, PROBE_T, h, mu, actuators, vp))
+    worst = step_stability(x0[None, :], np.zeros((1, 2)), np.zeros(1), probes[0], dt, order,
+                           model, steps=steps)
+    for p in probes:
+        n_df = int(p[L.P_DF_N])
+        horizon = PROBE_T if n_df < 2 else p[L.P_DF_DT] * (n_df - 1)
+        m = max(1, int(round(horizon / h)))
+        disc = bptt.discretize(bptt.Problem(dynamics=f, x0=x0, tf=m * h, n_u=2, params=p), m)
+        u = np.zeros((m, 2))
+        s = step_stability(disc.simulate(u), u, disc.t, p, dt, order, model, steps=steps)
+        if s.zeta > worst.zeta:
+            worst = s
+    if warn and not worst.stable:
+        _warn_unstable(worst, dt, order)
+    return worst
 
 
 # The model is chosen by a flag, not passed as a function: a cached kernel with a
@@ -246,12 +337,13 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
     """
     vp = VehicleParams() if params is None else params
     N = _steps(tf, dt)
+    _check_size(N, L.N_STATES if model != "7dof" else L.N_STATES_7, tf, dt, outputs=True)
     u = np.zeros((N, 2)) if controls is None else np.ascontiguousarray(controls, float)
     if u.shape != (N, 2):
         raise ValueError(f"controls must have shape ({N}, 2), got {u.shape}")
     _check_controls(u, actuators)
     import bptt
-    prob = make_problem(delta_f, tf, dt, mu, U0, actuators, vp, model)
+    prob = _problem(delta_f, tf, dt, mu, U0, actuators, vp, model)
     disc = bptt.discretize(prob, N, order=order)
     p = prob.params
     t = np.asarray(disc.t)
