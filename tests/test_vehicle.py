@@ -428,3 +428,90 @@ def test_simulate_refuses_an_oversized_run_before_any_work(monkeypatch):
     with pytest.raises(MemoryError, match=rf"N = {N} steps"):
         v.make_params(steer, tf=1e6)
     assert calls == []
+
+
+# ------------------------------------------------------------------ actuator channels
+from bptt.vehicle import actuators as A  # noqa: E402
+
+#: configuration -> channels, as Sec. V.A describes them (independent of the module)
+PAPER_CONFIGS = {"none": (), "driver": ("delta_f_cmd",), "ARS": ("delta_r_cmd",),
+                 "TVD": ("dT_cmd",), "ALSD": ("dT_cmd",), "ARS+TVD": ("delta_r_cmd", "dT_cmd")}
+
+
+def test_configurations_declare_their_channels():
+    assert set(A.CONFIGURATIONS) == set(PAPER_CONFIGS)
+    assert {ch.name for ch in v.CHANNELS} == {"delta_f_cmd", "delta_r_cmd", "dT_cmd"}
+    for name, names in PAPER_CONFIGS.items():
+        for spelling in (name, name.lower(), name.replace("+", " + ")):
+            c = v.configuration(spelling)
+            assert c.name == name
+        assert c.control_names == names and c.n_u == len(names) and c.width == 2
+        u = c.pack(np.arange(6.0).reshape(3, 2)[:, :c.n_u])
+        assert u.shape == (3, 2) and np.array_equal(c.unpack(u), u[:, list(c.columns)])
+        assert np.all(np.delete(u, list(c.columns), axis=1) == 0)
+    for bad in ("AWD", "", None, 2):
+        with pytest.raises(ValueError, match=r"^actuators must be one of \['none', 'driver', "):
+            v.configuration(bad)
+    # the flags packed into p are those of the channels, read through one normaliser
+    for name in PAPER_CONFIGS:
+        p = VP.to_array(actuators=name.lower())
+        assert (p[L.P_ARS], p[L.P_DIFF], p[L.P_DRIVER]) == tuple(
+            float(n in PAPER_CONFIGS[name]) for n in ("delta_r_cmd", "dT_cmd", "delta_f_cmd"))
+    assert VP.replace(k_tvd=1.4).to_array(actuators="tvd")[L.P_KDIFF] == 1.4
+    assert VP.replace(k_tvd=1.4).to_array(actuators="ALSD")[L.P_KDIFF] == 1.0
+
+
+@pytest.mark.parametrize("model", ["10dof", "7dof"])
+@pytest.mark.parametrize("name", list(PAPER_CONFIGS))
+def test_channels_enter_the_model_as_declared(model, name):
+    """Each channel of a configuration drives its state through a first-order lag of
+    tau_actuator (d state/dt = scale * u / tau from rest) or adds to the front steer; the
+    channels it does not have leave the model unchanged."""
+    c = v.configuration(name)
+    rhs, out_fn, x0 = ((v.rhs10, v.outputs10, v.initial_state(20.0)) if model == "10dof"
+                       else (v.rhs7, v.outputs7, v.initial_state7(20.0)))
+    names = L.STATE_NAMES if model == "10dof" else L.STATE_NAMES_7
+    p = VP.to_array(actuators=name, delta_f=[0.01], dt=1.0)
+    base = rhs(x0, np.zeros(2), 0.0, p)
+    for col in (0, 1):
+        u = np.zeros(2)
+        u[col] = 1.0
+        d = rhs(x0, u, 0.0, p) - base
+        used = [ch for ch in c.channels if ch.column == col]
+        if not used:
+            assert np.all(d == 0.0), (name, col)
+            continue
+        ch, = used
+        scale = getattr(VP, ch.scale)
+        if ch.state is None:                           # the driver's front steer
+            df = out_fn(x0, u, 0.0, p)[L.O_DF]
+            assert df == pytest.approx(0.01 + scale, rel=1e-15)
+        else:
+            i = names.index(ch.state)
+            assert d[i] == pytest.approx(scale / getattr(VP, ch.lag), rel=1e-14)
+            assert np.count_nonzero(d) == 1           # only through its lag state
+    assert A.REAR_STEER.lag == A.TORQUE_TRANSFER.lag == "tau_actuator"
+    assert VP.tau_actuator == 0.025                   # the paper's 25 ms
+
+
+def test_simulate_refuses_commands_beyond_the_actuator_bounds():
+    """A 1e4 deg rear-steer command used to be accepted."""
+    N = 100
+    u = np.zeros((N, 2))
+    u[40, 0] = 1e4
+    with pytest.raises(ValueError, match=r"^controls\[40, 0\] = 10000 \(delta_r_cmd of 'ARS'\) "
+                                         r"is beyond the actuator's bound \|delta_r\| <= 10 deg"):
+        v.simulate(lambda t: 0.0, tf=0.3, actuators="ARS", controls=u)
+    u = np.zeros((N, 2))
+    u[7, 1] = -3.5
+    with pytest.raises(ValueError, match=r"^controls\[7, 1\] = -3.5 \(dT_cmd of 'TVD'\) .*"
+                                         r"<= 3000 N m \(3 control units\)"):
+        v.simulate(lambda t: 0.0, tf=0.3, actuators="TVD", controls=u)
+    u[7, 1] = np.nan
+    with pytest.raises(ValueError, match=r"^controls must be finite"):
+        v.simulate(lambda t: 0.0, tf=0.3, actuators="TVD", controls=u)
+    # at the bound: accepted (and a column the configuration does not read is left alone)
+    u = np.zeros((N, 2))
+    u[:, 0], u[:, 1] = 10.0, 50.0
+    r = v.simulate(lambda t: 0.0, tf=0.3, actuators="ARS", controls=u)
+    assert r.delta_r[-1] == pytest.approx(np.radians(10.0), rel=1e-3)

@@ -21,11 +21,16 @@ initial_state(U0), initial_state7(U0), make_params(...), make_problem(..., order
     (``order``: the Adams order it will be discretised with; the step is checked for it)
 check_step_size(dt, order, U0=, mu=, actuators=, params=, model=, delta_f=)
     the step-stability check of make_problem, for studies that build their own problem.
+configuration(actuators) -> Configuration, CHANNELS
+    the actuator channels declared once (:mod:`bptt.vehicle.actuators`): name, unit, bound,
+    lag, state and where each enters the model; per configuration ``.name``,
+    ``.channels``, ``.n_u``, ``.control_names``, ``.columns``, ``.pack``/``.unpack``.
 simulate(delta_f, tf=6.0, dt=0.003, mu=1.0, U0=22.0, actuators="none", controls=None,
          params=None)
 """
 
-from . import layout
+from . import actuators, layout
+from .actuators import CHANNELS, CONFIGURATIONS, Channel, Configuration, configuration
 from .common import delta_f_at, diff_transfer
 from .layout import (IDR, IDT, IOM_FL, IOM_FR, IOM_RL, IOM_RR, IP, IPHI, IPSI, IQ, IR, ITHETA,
                      IU, IV, IW, IX, IY, IZ, N_OUTPUTS, N_STATES, N_STATES_7, OUTPUT_NAMES,
@@ -41,12 +46,15 @@ from .sim import (StepStabilityWarning, check_step_size, delta_f_samples, initia
                   trajectory_outputs)
 from .tyre import cornering_stiffness, mf52, tyre_forces
 
+#: labels of the two columns of the control array (:data:`actuators.WIDTH`) in the rear
+#: actuator configurations; the driver's column 0 is ``delta_f_cmd``
 CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
 
 __all__ = [
     "rhs10", "rhs7", "jac10", "jac7", "outputs10", "outputs7", "ground_velocity10", "params_end", "VehicleParams", "TyreMF52", "TYRE_SET_A",
     "TYRE_SET_B", "ACTUATOR_CONFIGS", "actuator_flags", "initial_state", "initial_state7",
     "make_params", "make_problem", "simulate", "step_stability", "check_step_size", "StepStabilityWarning", "trajectory_outputs", "delta_f_samples",
+    "configuration", "Configuration", "Channel", "CHANNELS", "CONFIGURATIONS", "actuators",
     "tyre_forces", "mf52", "cornering_stiffness", "axle_cornering_stiffness",
     "understeer_gradient", "steady_gains", "delta_f_at", "diff_transfer", "layout",
     "STATE_NAMES", "STATE_UNITS", "STATE_NAMES_7", "OUTPUT_NAMES", "CONTROL_NAMES",

@@ -29,7 +29,10 @@ here either):
 Supported language: assignments (also tuple unpacking), ``if``/``else``,
 ``return``, ``+ - * /``, unary minus, comparisons, ``and``/``or``, calls of
 ``np.sin cos sqrt arctan exp tanh``, ``abs`` and of other ``@njit`` model
-functions with positional arguments.  Anything else raises ``NotImplementedError``
+functions with positional arguments (as a statement: a function that only writes
+into ``xd``), loops ``for k in range(n)`` with ``n`` a module constant (unrolled;
+the actuator channels of :mod:`bptt.vehicle.actuators`) and items of module-level
+tuples of numbers at constant indices (the channel tables).  Anything else raises ``NotImplementedError``
 naming the construct, so a model edit the generator cannot follow fails loudly.
 """
 
@@ -260,6 +263,10 @@ class Func:
             if not isinstance(idx, Const):
                 raise NotImplementedError(f"non-constant tuple index {ast.unparse(node)}")
             return base.items[int(idx.value)]
+        if isinstance(base, Glob) and isinstance(base.obj, tuple) and isinstance(idx, Const):
+            item = base.obj[int(idx.value)]      # a declaration table of ints
+            if isinstance(item, (int, float)) and not isinstance(item, bool):
+                return Const(item, f"{base.code}[{idx.code}]")
         if isinstance(base, Val) and not base.t:
             return Val(f"{base.v}[{_val(idx).v}]")
         raise NotImplementedError(f"subscript {ast.unparse(node)}")
@@ -411,6 +418,26 @@ class Func:
         sub.block(body[:-1], scope, blk)
         return sub.ev(body[-1].value, scope, blk)
 
+    def statement_call(self, node, scope, blk):
+        """A call as a statement: a model function that only writes into ``xd``
+        (no return value), inlined."""
+        if node.keywords:
+            raise NotImplementedError(f"keyword arguments in {ast.unparse(node)}")
+        fn = self.ev(node.func, scope, blk)
+        if not (isinstance(fn, Glob) and hasattr(fn.obj, "py_func")):
+            raise NotImplementedError(f"call statement {ast.unparse(node)}")
+        args = [self.ev(a, scope, blk) for a in node.args]
+        tree, globs = self.gen.source(fn.obj)
+        sub = Func(self.gen, tree, globs, "inline")
+        sub.top = self.top
+        params = [a.arg for a in tree.args.args]
+        if len(params) != len(args):
+            raise NotImplementedError(f"call of {tree.name} with {len(args)} arguments")
+        body = [s for s in tree.body if not _is_docstring(s)]
+        if any(isinstance(n, ast.Return) for s in body for n in ast.walk(s)):
+            raise NotImplementedError(f"{tree.name} called as a statement must not return")
+        sub.block(body, dict(zip(params, args)), blk)
+
     # ---------- statements
     def block(self, stmts, scope, blk):
         """Translate statements into blk; returns True if the block always returns."""
@@ -452,7 +479,27 @@ class Func:
                 self.returns.append(res)
                 blk.append(("r", rid))
                 return True
+            elif isinstance(s, ast.For):
+                # unrolled: a loop over range(n) with n known at generation time
+                it = s.iter
+                if not (isinstance(it, ast.Call) and isinstance(it.func, ast.Name)
+                        and it.func.id == "range" and len(it.args) == 1 and not s.orelse
+                        and isinstance(s.target, ast.Name)):
+                    raise NotImplementedError(f"loop {ast.unparse(s.iter)}: only "
+                                              "range(n), n a module constant")
+                n = self.ev(it.args[0], scope, blk)
+                if not isinstance(n, Const):
+                    raise NotImplementedError(f"loop bound {ast.unparse(it.args[0])} is not "
+                                              "a constant")
+                for k in range(int(n.value)):
+                    scope[s.target.id] = Const(k, repr(k))
+                    if self.block(s.body, scope, blk):
+                        raise NotImplementedError("return inside a loop")
+                scope.pop(s.target.id, None)
             elif isinstance(s, ast.Expr):
+                if isinstance(s.value, ast.Call) and self.mode != "spec":
+                    self.statement_call(s.value, scope, blk)
+                    continue
                 raise NotImplementedError(f"expression statement {ast.unparse(s)}")
             else:
                 raise NotImplementedError(f"statement {type(s).__name__}: {ast.unparse(s)}")
@@ -715,7 +762,8 @@ def generate():
     by_mod = {}
     for fname, mod in imports:
         by_mod.setdefault(mod, []).append(fname)
-    out.append("import numpy as np\nfrom numba import njit\n\nfrom . import layout as L")
+    out.append("import numpy as np\nfrom numba import njit\n\nfrom . import actuators as A\n"
+               "from . import layout as L")
     for mod in sorted(by_mod):
         out.append(f"from {'.' + mod.rsplit('.', 1)[1]} import {', '.join(sorted(by_mod[mod]))}")
     srcs = "".join(f"\n    {q!r}," for q in sorted(gen.sources))

@@ -113,7 +113,7 @@ def main():
             prob = make_problem(df, tf, dt, 1.0, 22.0, "none", vp, model, dynamics_jacobian=jac)
             N = round(tf / dt)
             disc = bptt.discretize(prob, N, order=1)
-            uu = np.zeros((N, 2))
+            uu = np.zeros((N, prob.n_u))
             disc.simulate(uu)
             t_sim = _median_time(lambda: disc.simulate(uu))
             print(f"  {model}: passive 6 s manoeuvre, tau = 3 ms, N = {N}, Euler: "

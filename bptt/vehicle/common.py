@@ -9,11 +9,12 @@ tests fail until then).  Keep to the generator's language (see that module).
 import numpy as np
 from numba import njit
 
+from . import actuators as A
 from . import layout as L
 from .tyre import tyre_side
 
 __all__ = ["delta_f_at", "corner", "wheel_accel", "diff_transfer", "smooth_pos", "put4",
-           "four_corners", "put_corner_outputs",
+           "four_corners", "put_corner_outputs", "front_steer", "actuator_lags",
            "smoothstep"]
 
 
@@ -34,6 +35,27 @@ def delta_f_at(t, p):
     k = int(s)
     f = s - k
     return (1.0 - f) * p[L.P_DF0 + k] + f * p[L.P_DF0 + k + 1]
+
+
+@njit(cache=True, fastmath=False)
+def front_steer(t, u, p):
+    """Front road-wheel angle (rad): the given signal :func:`delta_f_at` plus the
+    commands of the channels that enter it directly (:mod:`bptt.vehicle.actuators`;
+    the driver's ``u[0]``), each ``flag * scale * u[column]``."""
+    df = delta_f_at(t, p)
+    for k in range(A.N_STEER):
+        df = df + p[A.STEER_FLAG[k]] * p[A.STEER_SCALE[k]] * u[A.STEER_COLUMN[k]]
+    return df
+
+
+@njit(cache=True, fastmath=False)
+def actuator_lags(x, u, p, i0, xd):
+    """First-order lags of the declared lagged channels (:mod:`bptt.vehicle.actuators`):
+    ``d s_k/dt = (flag_k * scale_k * u[column_k] - s_k) / tau_k`` for the actuator states
+    ``s_k = x[i0 + k]`` (rear steer angle, torque transfer), written into ``xd``."""
+    for k in range(A.N_LAG):
+        xd[i0 + k] = (p[A.LAG_FLAG[k]] * p[A.LAG_SCALE[k]] * u[A.LAG_COLUMN[k]]
+                      - x[i0 + k]) / p[A.LAG_TAU[k]]
 
 
 @njit(cache=True, fastmath=False)

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from . import layout as L
-from .common import delta_f_at, four_corners, put_corner_outputs, smooth_pos
+from .common import actuator_lags, four_corners, front_steer, put_corner_outputs, smooth_pos
 
 __all__ = ["rhs10", "outputs10", "ground_velocity10"]
 
@@ -152,7 +152,7 @@ def eval10(x, u, t, p, xd, out, want):
     Fz_rr = smooth_pos(fs_rr + mur * g + dur, fze)
 
     # --- tyres
-    df = delta_f_at(t, p) + p[L.P_DRIVER] * p[L.P_SDF] * u[0]  # driver: u[0] steers
+    df = front_steer(t, u, p)
     Fz = (Fz_fl, Fz_fr, Fz_rl, Fz_rr)
     Fx, Fy, kap, tan_a, dTe, Fa = four_corners(ug, vg, psid, a, b, yf, yr, df, dr, dT, Fz,
                                                x, L.IOM_FL, p, mu, xd)
@@ -229,9 +229,7 @@ def eval10(x, u, t, p, xd, out, want):
     xd[L.IX] = cps * ug - sps * vg
     xd[L.IY] = sps * ug + cps * vg
     # --- actuators (first-order lags)
-    ta = p[L.P_TACT]
-    xd[L.IDR] = (p[L.P_ARS] * p[L.P_SDR] * u[0] - dr) / ta
-    xd[L.IDT] = (p[L.P_DIFF] * p[L.P_SDT] * u[1] - dT) / ta
+    actuator_lags(x, u, p, L.IDR, xd)
 
     if want:
         out[L.O_AX] = agx

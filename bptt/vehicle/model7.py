@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from . import layout as L
-from .common import delta_f_at, four_corners, put_corner_outputs, smooth_pos
+from .common import actuator_lags, four_corners, front_steer, put_corner_outputs, smooth_pos
 
 __all__ = ["rhs7", "outputs7"]
 
@@ -62,7 +62,7 @@ def eval7(x, u, t, p, xd, out, want):
     Fz_fr = smooth_pos(f0f + dff, fze)
     Fz_rl = smooth_pos(f0r - dfr, fze)
     Fz_rr = smooth_pos(f0r + dfr, fze)
-    df = delta_f_at(t, p) + p[L.P_DRIVER] * p[L.P_SDF] * u[0]  # driver: u[0] steers
+    df = front_steer(t, u, p)
     Fz = (Fz_fl, Fz_fr, Fz_rl, Fz_rr)
     Fx, Fy, kap, tan_a, dTe, Fa = four_corners(U, V, R, a, b, yf, yr, df, dr, dT, Fz,
                                                x, L.J_OM_FL, p, mu, xd)
@@ -80,9 +80,7 @@ def eval7(x, u, t, p, xd, out, want):
     xd[L.J_PSI] = R
     xd[L.J_X] = cps * U - sps * V
     xd[L.J_Y] = sps * U + cps * V
-    ta = p[L.P_TACT]
-    xd[L.J_DR] = (p[L.P_ARS] * p[L.P_SDR] * u[0] - dr) / ta
-    xd[L.J_DT] = (p[L.P_DIFF] * p[L.P_SDT] * u[1] - dT) / ta
+    actuator_lags(x, u, p, L.J_DR, xd)
     if want:
         out[L.O_AX] = FX / M
         out[L.O_AY] = FY / M

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from . import actuators as A
 from . import layout as L
 
 __all__ = ["TyreMF52", "VehicleParams", "TYRE_SET_A", "TYRE_SET_B", "ACTUATOR_CONFIGS",
@@ -132,24 +133,19 @@ TYRE_SET_B = TyreMF52(
     RBY1=7.1433, RBY2=9.1916, RBY3=-0.027856, RCY1=1.0, REY1=0.0, REY2=0.0, RHY1=0.0,
     RHY2=0.0, RVY1=0.0, RVY2=0.0, RVY4=0.0, RVY5=1.9, RVY6=0.0)
 
-#: actuator configuration -> (rear steering on, torque transfer on, speed-ratio limit)
+#: actuator configuration -> (rear steering on, torque transfer on, speed-ratio limit),
+#: from the declaration in :mod:`bptt.vehicle.actuators`
 ACTUATOR_CONFIGS = {
-    "none": (0.0, 0.0, 1.25),
-    "ARS": (1.0, 0.0, 1.25),
-    "TVD": (0.0, 1.0, 1.25),
-    "ALSD": (0.0, 1.0, 1.0),
-    "ARS+TVD": (1.0, 1.0, 1.25),
-    # the paper's "ideal driver": front steering optimised, no rear actuator
-    "driver": (0.0, 0.0, 1.25),
-}
+    name: (float(c.has(A.REAR_STEER)), float(c.has(A.TORQUE_TRANSFER)),
+           1.25 if c.k_diff is None else c.k_diff)
+    for name, c in A.CONFIGURATIONS.items()}
 
 
 def actuator_flags(actuators: str, k_tvd: float = 1.25):
-    key = {k.lower(): k for k in ACTUATOR_CONFIGS}.get(str(actuators).lower().replace(" ", ""))
-    if key is None:
-        raise ValueError(f"actuators must be one of {list(ACTUATOR_CONFIGS)}, got {actuators!r}")
-    ars, diff, k = ACTUATOR_CONFIGS[key]
-    return ars, diff, (k_tvd if key in ("TVD", "ARS+TVD") else k)
+    """(rear steering on, torque transfer on, speed-ratio limit) of a configuration."""
+    c = A.configuration(actuators)
+    return (float(c.has(A.REAR_STEER)), float(c.has(A.TORQUE_TRANSFER)),
+            k_tvd if c.k_diff is None else c.k_diff)
 
 
 #: Physically meaningful ranges for a passenger car (closed intervals, SI units): a
@@ -469,13 +465,15 @@ class VehicleParams:
         Parameters
         ----------
         mu : road friction (> 0), scales the tyre friction coefficients.
-        actuators : "none", "ARS", "TVD", "ALSD" or "ARS+TVD".
+        actuators : a configuration of :mod:`bptt.vehicle.actuators` ("none", "driver",
+            "ARS", "TVD", "ALSD", "ARS+TVD"; case and blanks ignored).
         delta_f : None (no steering), or samples of the front road-wheel angle in rad
             at t = k*dt, k = 0..n-1 (linearly interpolated, held outside).
         dt : spacing of the delta_f samples in s (required with delta_f).
         """
         mu = check_mu(mu)
-        ars, diff, k = actuator_flags(actuators, self.k_tvd)
+        config = A.configuration(actuators)
+        k = self.k_tvd if config.k_diff is None else config.k_diff
         if delta_f is None:
             df = np.zeros(0)
             dt = 1.0 if dt is None else float(dt)
@@ -489,9 +487,8 @@ class VehicleParams:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be > 0, got {dt}")
         p = np.empty(L.P_DF0 + df.size)
-        L.VEHICLE.pack({"ars": ars, "diff": diff, "k_diff": k, "mu": mu,
+        L.VEHICLE.pack({**config.flags(), "k_diff": k, "mu": mu,
                         "tyre": self.tyre.to_array(),
-                        "driver": 1.0 if str(actuators).lower().replace(" ", "") == "driver" else 0.0,
                         "n_delta_f": df.size, "dt_delta_f": dt}, source=self, out=p)
         p[L.P_DF0:] = df
         return p

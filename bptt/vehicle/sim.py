@@ -12,7 +12,8 @@ from . import layout as L
 from .model7 import outputs7, rhs7
 from .model10 import outputs10, rhs10
 from .._checks import available_memory
-from .params import VehicleParams, actuator_flags, check_mu, check_U0
+from .actuators import WIDTH, configuration
+from .params import VehicleParams, check_mu, check_U0
 
 __all__ = ["initial_state", "initial_state7", "make_params", "make_problem", "simulate",
            "trajectory_outputs", "delta_f_samples", "step_stability", "check_step_size",
@@ -122,7 +123,8 @@ def _problem(delta_f, tf, dt, mu, U0, actuators, vp, model, **problem_kwargs):
     _steps(tf, dt)                     # checks that tf / dt is a whole number of steps
     f, x0 = _model(model, U0, vp)
     p = make_params(delta_f, tf, dt, mu, actuators, vp)
-    return bptt.Problem(dynamics=f, x0=x0, tf=tf, n_u=2, params=p, **problem_kwargs)
+    return bptt.Problem(dynamics=f, x0=x0, tf=tf, n_u=configuration(actuators).width, params=p,
+                        **problem_kwargs)
 
 
 def _model(model, U0, vp):
@@ -176,14 +178,15 @@ def check_step_size(dt: float, order: int = 1, *, U0: float = 22.0, mu: float = 
             probes.append(delta_f)
         else:
             probes.append(make_params(delta_f, PROBE_T, h, mu, actuators, vp))
-    worst = step_stability(x0[None, :], np.zeros((1, 2)), np.zeros(1), probes[0], dt, order,
+    worst = step_stability(x0[None, :], np.zeros((1, WIDTH)), np.zeros(1), probes[0], dt, order,
                            model, steps=steps)
     for p in probes:
         n_df = int(p[L.P_DF_N])
         horizon = PROBE_T if n_df < 2 else p[L.P_DF_DT] * (n_df - 1)
         m = max(1, int(round(horizon / h)))
-        disc = bptt.discretize(bptt.Problem(dynamics=f, x0=x0, tf=m * h, n_u=2, params=p), m)
-        u = np.zeros((m, 2))
+        disc = bptt.discretize(bptt.Problem(dynamics=f, x0=x0, tf=m * h, n_u=WIDTH, params=p),
+                               m)
+        u = np.zeros((m, WIDTH))
         s = step_stability(disc.simulate(u), u, disc.t, p, dt, order, model, steps=steps)
         if s.zeta > worst.zeta:
             worst = s
@@ -295,17 +298,18 @@ def _warn_unstable(s, dt, order):
         StepStabilityWarning, stacklevel=3)
 
 
-def _check_controls(u, actuators):
-    """Non-zero controls for a car without actuators would be ignored: an error.
+def _check_controls(u, actuators, vp):
+    """Non-zero controls for a car without actuators would be ignored: an error; so is a
+    command beyond its channel's bound (:mod:`bptt.vehicle.actuators`).
 
-    (Every configuration has the two control channels of the optimiser; one that a
-    configuration does not use, e.g. u[:, 1] in "driver", is left alone by design.)"""
-    ars, diff, _ = actuator_flags(actuators)
-    driver = str(actuators).lower().replace(" ", "") == "driver"
-    if not (ars or diff or driver) and np.any(u != 0.0):
+    (Every configuration has the two control columns of the optimiser; one that a
+    configuration does not read, e.g. u[:, 1] in "driver", is left alone by design.)"""
+    config = configuration(actuators)
+    if config.n_u == 0 and np.any(u != 0.0):
         raise ValueError(f"controls are non-zero, but actuators={actuators!r} has no actuator "
                          "and would ignore them: choose actuators from 'ARS', 'TVD', 'ALSD', "
                          "'ARS+TVD' or 'driver', or pass controls=None")
+    config.check_controls(u, vp)
 
 
 def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: float = 22.0,
@@ -319,8 +323,10 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
     tf, dt : final time and step tau (s); N = tf/dt steps.
     mu : road friction; actuators : "none", "ARS", "TVD", "ALSD", "ARS+TVD" or "driver"
         (front steering = delta_f(t) + u[0] in units of scale_delta_f, the paper's ideal driver).
-    controls : None (zeros) or array (N, 2) of [delta_r command, dT command] in the
-        scaled units (default 1 deg and 1000 N m per unit).
+    controls : None (zeros) or array (N, 2): the control array of
+        :mod:`bptt.vehicle.actuators` (column 0 the rear-steer command, or the front
+        steer command of "driver"; column 1 the torque-transfer command; default units
+        1 deg and 1000 N m); each command within its channel's bound.
     order : Adams-Bashforth order of :func:`bptt.discretize` (1 = explicit Euler).
     model : "10dof" (default) or "7dof".
     check_step : warn (:class:`StepStabilityWarning`) if ``dt`` is beyond the stability
@@ -328,7 +334,9 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
         the trajectory (:func:`step_stability`).
 
     Non-zero controls with ``actuators="none"`` (which would ignore them) raise
-    ValueError; so do ``mu`` outside (0, 1.5] and ``U0`` outside (0, 70] m/s.
+    ValueError; so do commands beyond their channel's bound, ``mu`` outside (0, 1.5] and
+    ``U0`` outside (0, 70] m/s, and a run that would not fit in memory (MemoryError,
+    before the steering function is called).
 
     Returns a namespace with t, states (N+1, n_x; as ``OptimizeResult.states``), u, p and the
     named signals
@@ -338,10 +346,12 @@ def simulate(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0, U0: f
     vp = VehicleParams() if params is None else params
     N = _steps(tf, dt)
     _check_size(N, L.N_STATES if model != "7dof" else L.N_STATES_7, tf, dt, outputs=True)
-    u = np.zeros((N, 2)) if controls is None else np.ascontiguousarray(controls, float)
-    if u.shape != (N, 2):
-        raise ValueError(f"controls must have shape ({N}, 2), got {u.shape}")
-    _check_controls(u, actuators)
+    u = np.zeros((N, WIDTH)) if controls is None else np.ascontiguousarray(controls, float)
+    if u.shape != (N, WIDTH):
+        raise ValueError(f"controls must have shape ({N}, {WIDTH}), got {u.shape}")
+    if not np.all(np.isfinite(u)):
+        raise ValueError("controls must be finite, got NaN or inf entries")
+    _check_controls(u, actuators, vp)
     import bptt
     prob = _problem(delta_f, tf, dt, mu, U0, actuators, vp, model)
     disc = bptt.discretize(prob, N, order=order)
