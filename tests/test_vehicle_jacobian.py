@@ -232,6 +232,35 @@ def test_jacobian_structure():
         assert J[L.IY, L.IPSI] == pytest.approx(f[L.IX], rel=1e-12, abs=1e-12)
 
 
+@pytest.mark.parametrize("name", CONFIGS)
+def test_jacobian_control_columns_follow_the_channel_declaration(name):
+    """Per configuration (bptt.vehicle.actuators): a control column the configuration
+    does not read is exactly zero in the exact Jacobian; a lagged channel's row is
+    -1/tau on its state and flag * scale / tau on its column; every control column
+    agrees with central differences."""
+    from bptt.vehicle import actuators as A
+    from bptt.vehicle import configuration
+    c = configuration(name)
+    p = VehicleParams().to_array(mu=0.8, actuators=name, delta_f=[0.0, 0.05], dt=3.0)
+    X10, X7, U, T = sample_points(np.random.default_rng(7), 3, p)
+    for (f, jac, which), names in zip(_models(), (L.STATE_NAMES, L.STATE_NAMES_7)):
+        X = (X10, X7)[which]
+        n = X.shape[1]
+        for i in range(T.size):
+            J = jac(X[i], U[i], T[i], p)
+            for col in range(A.WIDTH):
+                if col not in c.columns:
+                    assert not J[:, n + col].any(), (name, col)
+            for ch in c.channels:
+                if ch.state is not None:
+                    k, tau = names.index(ch.state), p[L.VEHICLE.index(ch.lag)]
+                    assert J[k, k] == -1.0 / tau
+                    assert J[k, n + ch.column] == pytest.approx(
+                        p[L.VEHICLE.index(ch.scale)] / tau, rel=1e-15)
+            fd = central_columns(f, X[i], U[i], T[i], p)
+            assert jacobian_error(J, fd)[n:].max() <= 1e-6, (name, which, i)
+
+
 # ------------------------------------------------------------------ inside the optimisation
 def _vehicle_problem(actuators, mu, task, jacobian):
     """A Sec. V.B problem (t_f = 6 s, tau = 3 ms, N = 2000) with the exact Jacobian."""
