@@ -18,10 +18,19 @@ __all__ = ["Direction", "SteepestDescent", "FletcherReeves", "PolakRibiere",
 class Direction:
     """Base rule: ``beta`` from :meth:`beta`, capped at ``beta_max``, with a descent restart."""
 
+    #: the method name of :func:`bptt.minimize` (None: the class name)
+    name = None
+
     def __init__(self, beta_max: float = 1.0):
-        if not beta_max >= 0:
-            raise ValueError(f"beta_max must be >= 0, got {beta_max!r}")
+        if isinstance(beta_max, bool) or not isinstance(beta_max, (int, float, np.integer,
+                                                                   np.floating)) \
+                or not beta_max >= 0:
+            raise ValueError(f"beta_max must be a float >= 0, got {beta_max!r}")
         self.beta_max = float(beta_max)
+
+    @property
+    def label(self) -> str:
+        return self.name or type(self).__name__
 
     def beta(self, g_new, g, d) -> float:
         raise NotImplementedError
@@ -38,6 +47,7 @@ class Direction:
 
 class SteepestDescent(Direction):
     """``beta = 0``: plain gradient descent, eq. (21)."""
+    name = "gd"
 
     def beta(self, g_new, g, d):
         return 0.0
@@ -45,6 +55,7 @@ class SteepestDescent(Direction):
 
 class FletcherReeves(Direction):
     """``beta = |g_new|^2 / |g|^2``."""
+    name = "fletcher-reeves"
 
     def beta(self, g_new, g, d):
         den = g @ g
@@ -53,6 +64,7 @@ class FletcherReeves(Direction):
 
 class PolakRibiere(Direction):
     """PR+: ``beta = max(0, g_new . (g_new - g) / |g|^2)``."""
+    name = "polak-ribiere"
 
     def beta(self, g_new, g, d):
         den = g @ g
@@ -61,6 +73,7 @@ class PolakRibiere(Direction):
 
 class HestenesStiefel(Direction):
     """``beta = g_new . (g_new - g) / d . (g_new - g)``."""
+    name = "hestenes-stiefel"
 
     def beta(self, g_new, g, d):
         den = d @ (g_new - g)
@@ -69,6 +82,7 @@ class HestenesStiefel(Direction):
 
 class DaiYuan(Direction):
     """Dai–Yuan, the paper's choice: ``beta = |g_new|^2 / d . (g_new - g)``, eq. (39)."""
+    name = "dai-yuan"
 
     def beta(self, g_new, g, d):
         den = d @ (g_new - g)
@@ -77,9 +91,13 @@ class DaiYuan(Direction):
 
 class Momentum(Direction):
     """Heavy ball: a constant ``beta`` (still capped at ``beta_max``)."""
+    name = "momentum"
 
     def __init__(self, beta: float = 0.5, beta_max: float = 1.0):
         super().__init__(beta_max)
+        if isinstance(beta, bool) or not isinstance(beta, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(beta):
+            raise ValueError(f"beta must be a finite float for method 'momentum', got {beta!r}")
         self.momentum = float(beta)
 
     def beta(self, g_new, g, d):

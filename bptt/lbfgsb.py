@@ -10,8 +10,26 @@ import numpy as np
 
 from .discrete import NonFiniteError
 from .result import Objective, Record, make_result, progress_bar, stall_message
+from .status import Status, zero_gradient_message, zero_gradient_refuted
+from .steps import DIVERGENCE_FACTOR
 
 __all__ = ["lbfgsb"]
+
+
+def _check(max_iter, gtol, ftol, window, maxcor):
+    def is_int(v):
+        return not isinstance(v, bool) and isinstance(v, (int, np.integer))
+    if not is_int(max_iter) or max_iter < 0:
+        raise ValueError(f"max_iter must be a non-negative integer, got {max_iter!r}")
+    for name, v in (("gtol", gtol), ("ftol", ftol)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"{name} must be a finite float >= 0, got {v!r}")
+    if not is_int(window) or window < 1:
+        raise ValueError(f"window must be a positive integer, got {window!r}")
+    if not is_int(maxcor) or maxcor < 1:
+        raise ValueError(f"maxcor must be a positive integer for method 'l-bfgs-b', "
+                         f"got {maxcor!r}")
 
 
 def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, ftol: float = 0.0,
@@ -20,61 +38,110 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, ftol: float = 0.0,
 
     ``gtol`` is relative, as in :func:`bptt.minimize` (``|g| <= gtol |g0|``,
     mapped onto scipy's max-norm test), and ``ftol``/``window`` is the same
-    stalled-best-cost test as there; scipy's own ``ftol`` is off, so the run
-    ends at ``max_iter``, at one of these tests, or when the line search fails.
+    stalled-best-cost test as there; scipy's own ``ftol`` is off. The status
+    is decided by these tests on the final iterate, not by scipy's message:
+    ``"converged"`` only if one of them holds (or the gradient is exactly zero
+    and central differences of the cost confirm it); a line search that ends
+    with no decrease (scipy's ``ABNORMAL`` or ``RELATIVE REDUCTION OF F <=
+    FACTR*EPSMCH``, which with its ``ftol`` off means the last step did not
+    decrease J) is ``"no_progress"``, or ``"non_finite"`` if it met NaN/inf;
+    a cost below ``-1e8 max(|J0|, 1)`` is ``"diverged"`` (unbounded below).
+    ``max_iter = 0`` returns ``u0`` without a step.
     """
     from scipy.optimize import minimize as sp_minimize
 
+    _check(max_iter, gtol, ftol, window, maxcor)
     obj = Objective(disc)
     w, J, g = obj.start(u0)
     g0 = float(np.linalg.norm(g))
     rec = Record(w, J, g0)
-    last = {}
+    if max_iter == 0:
+        return make_result(disc, rec, Status.MAX_ITER, "reached max_iter = 0", 0, obj.n_eval,
+                           "l-bfgs-b")
+    last = {"w": w.copy(), "J": J, "g": g}
+    state = {"it": 0, "stop": None, "why": None, "J": J}
+    floor = -DIVERGENCE_FACTOR * max(abs(J), 1.0)
 
     def fun(wv):
         try:
             Jv, gv = obj.value_and_gradient(wv)
-        except NonFiniteError:
+        except NonFiniteError as exc:
+            state["why"] = exc
             return np.inf, np.zeros_like(wv)
         last["w"], last["J"], last["g"] = wv.copy(), Jv, gv
         return Jv, gv
 
     bar = progress_bar(progress, max_iter, "l-bfgs-b")
-    state = {"it": 0, "stopped": False, "stalled": False}
 
     def cb(wk):
         state["it"] += 1
+        it = state["it"]
         Jv, gv = last["J"], last["g"]
         if not np.array_equal(last["w"], wk):
             try:
                 Jv, gv = obj.value_and_gradient(wk)
             except NonFiniteError:
                 Jv, gv = np.inf, np.full_like(wk, np.nan)
+        if Jv < state["J"]:             # non-finite trials before a decrease do not matter
+            state["why"] = None
+        state["J"] = min(state["J"], Jv)
         gn = float(np.linalg.norm(gv))
         rec.add(Jv, gn, np.nan, np.nan, True)
         bar.update(1)
-        if ftol > 0 and rec.stalled(ftol, window):
-            state["stalled"] = True
+        if Jv < floor:
+            state["stop"] = (Status.DIVERGED, (
+                f"diverged at iteration {it}: J = {Jv:.3g} < -{DIVERGENCE_FACTOR:g} "
+                f"max(|J0|, 1): the cost is unbounded below"))
             raise StopIteration
-        if callback is not None and callback(state["it"], wk.reshape(obj.shape), Jv, gn):
-            state["stopped"] = True
+        if ftol > 0 and rec.stalled(ftol, window):
+            state["stop"] = (Status.CONVERGED, stall_message(ftol, window, it))
+            raise StopIteration
+        if callback is not None and callback(it, wk.reshape(obj.shape), Jv, gn):
+            state["stop"] = (Status.CALLBACK, f"stopped by callback at iteration {it}")
             raise StopIteration
 
     opts = {"maxiter": max_iter, "maxfun": 20 * max_iter + 20, "ftol": 0.0,
             "gtol": max(gtol * g0 / np.sqrt(w.size), 0.0) if gtol > 0 else 0.0,
-            "maxcor": maxcor}
+            "maxcor": int(maxcor)}
     res = sp_minimize(fun, w, jac=True, method="L-BFGS-B", callback=cb, options=opts)
     bar.close()
     rec.best_w, rec.best_J = res.x.copy(), disc.cost(res.x.reshape(obj.shape))
-    message = str(res.message)
-    if state["stalled"]:
-        status, message = "converged", stall_message(ftol, window, int(res.nit))
-    elif state["stopped"]:
-        status = "callback"
-    elif res.success:
-        status = "converged"
-    elif res.nit >= max_iter:
-        status = "max_iter"
+    nit = int(res.nit)
+    if state["stop"] is not None:
+        status, message = state["stop"]
     else:
-        status = "no_progress"
-    return make_result(disc, rec, status, message, int(res.nit), obj.n_eval, "l-bfgs-b")
+        status, message = _final_status(obj, rec, res, last, state["why"], nit, max_iter, gtol)
+    return make_result(disc, rec, status, message, nit, obj.n_eval, "l-bfgs-b")
+
+
+def _final_status(obj, rec, res, last, why, nit, max_iter, gtol):
+    """The stated tests on scipy's final iterate (scipy's own claim is only reported)."""
+    scipy_says = f"scipy: {res.message}"
+    w = res.x
+    if np.array_equal(last["w"], w):
+        gv = last["g"]
+    else:
+        try:
+            gv = obj.value_and_gradient(w)[1]
+        except NonFiniteError as exc:
+            return Status.NON_FINITE, (f"stopped at iteration {nit}: the final iterate has a "
+                                       f"non-finite gradient ({exc}); {scipy_says}")
+    gn, g0 = float(np.linalg.norm(gv)), rec.g0
+    if gn == 0.0:
+        slope = zero_gradient_refuted(obj.cost, w, rec.best_J)
+        if slope is not None:
+            return Status.NO_PROGRESS, zero_gradient_message(slope, nit)
+        return Status.CONVERGED, (f"converged: the gradient is exactly zero after {nit} "
+                                  f"iterations (confirmed by central differences of the cost)")
+    if gtol > 0 and gn <= gtol * g0:
+        return Status.CONVERGED, f"converged: |g| <= {gtol:g} |g0| after {nit} iterations"
+    if nit >= max_iter:
+        return Status.MAX_ITER, f"reached max_iter = {max_iter}"
+    rel = f"|g| = {gn:.3g} = {gn / g0:.3g} |g0|" if g0 > 0 else f"|g| = {gn:.3g}"
+    if why is not None:
+        return Status.NON_FINITE, (
+            f"stopped at iteration {nit}: the line search met a non-finite cost or gradient "
+            f"({why}) and found no decrease; {rel}, not converged ({scipy_says})")
+    return Status.NO_PROGRESS, (
+        f"stopped at iteration {nit}: the line search found no decrease and no stopping test "
+        f"holds ({rel}); not converged ({scipy_says})")

@@ -10,124 +10,212 @@ scalar learning rate ``eta`` is adapted by the modified SuperSAB rule (38).
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
-from .controls import HeldControls
-from .directions import DIRECTIONS, direction_rule
+from .directions import DIRECTIONS, Direction, direction_rule
 from .discrete import Discretization, NonFiniteError
 from .result import Objective, OptimizeResult, Record, make_result, progress_bar, stall_message
-from .steps import initial_rate, step_rule
+from .status import Status, zero_gradient_message, zero_gradient_refuted
+from .steps import StepRule, initial_rate, step_rule
 
-__all__ = ["minimize", "METHODS"]
+__all__ = ["minimize", "METHODS", "OPTIONS"]
 
 METHODS = tuple(DIRECTIONS) + ("l-bfgs-b", "ilqr", "ddp")
 
+#: options of the CG/GD loop (Sec. IV) and their defaults; ``beta`` only for "momentum",
+#: the SuperSAB factors and ``on_increase`` only with ``step="supersab"``
+LOOP_DEFAULTS = {"step": "supersab", "eta0": None, "beta_max": 1.0, "beta": 0.5, "d_plus": 1.2,
+                 "d_minus": 0.5, "d_minus2": 0.25, "on_increase": "reject"}
+_SUPERSAB = ("d_plus", "d_minus", "d_minus2", "on_increase")
+_ILQR = ("tol", "mu0", "mu_min", "mu_max", "mu_factor", "armijo", "max_halvings")
 
-def _converged(rec, it, gn, gtol, ftol, window):
-    """The stopping tests after an accepted step; a message or None."""
+#: method -> the method-specific options it reads (beyond the common ones of :func:`minimize`)
+OPTIONS = {**{m: tuple(k for k in LOOP_DEFAULTS if k != "beta" or m == "momentum")
+              for m in DIRECTIONS},
+           "l-bfgs-b": ("maxcor",), "ilqr": _ILQR, "ddp": _ILQR}
+
+#: what :func:`minimize` needs of ``disc`` (a Discretization, or e.g. HeldControls)
+_PROTOCOL = ("N", "n_u", "check_u", "cost", "value_and_gradient", "simulate")
+
+
+def _converged(rec, obj, w, J, it, gn, gtol, ftol, window):
+    """The stopping tests after an accepted step: ``(status, message)`` or None."""
     if gn == 0.0:
-        return f"converged: the gradient is exactly zero after {it} iterations"
+        slope = zero_gradient_refuted(obj.cost, w, J)
+        if slope is not None:
+            return Status.NO_PROGRESS, zero_gradient_message(slope, it)
+        return Status.CONVERGED, (f"converged: the gradient is exactly zero after {it} "
+                                  f"iterations (confirmed by central differences of the cost)")
     if gtol > 0 and gn <= gtol * rec.g0:
-        return f"converged: |g| <= {gtol:g} |g0| after {it} iterations"
+        return Status.CONVERGED, f"converged: |g| <= {gtol:g} |g0| after {it} iterations"
     if ftol > 0 and rec.stalled(ftol, window):
-        return stall_message(ftol, window, it)
+        return Status.CONVERGED, stall_message(ftol, window, it)
     return None
 
 
-def _check(disc, method, max_iter, eta0, ftol, window):
-    if not isinstance(disc, (Discretization, HeldControls)):
-        raise TypeError("disc must be a bptt.Discretization (or bptt.controls.HeldControls), "
+def _is_int(v):
+    return not isinstance(v, bool) and isinstance(v, (int, np.integer))
+
+
+def _is_real(v):
+    return not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
+
+
+def _method_name(method):
+    if isinstance(method, Direction):
+        return method.label
+    if isinstance(method, str) and method in METHODS:
+        return method
+    raise ValueError(f"method must be one of {METHODS} or a bptt.directions.Direction "
+                     f"instance, got {method!r}")
+
+
+def _check(disc, method, max_iter, gtol, ftol, window, callback, options):
+    """Common checks, then the per-method table :data:`OPTIONS`; the method's name."""
+    if not isinstance(disc, Discretization) and not all(hasattr(disc, a) for a in _PROTOCOL):
+        raise TypeError("disc must be a bptt.Discretization (or an object with "
+                        f"{', '.join(_PROTOCOL)}, e.g. bptt.controls.HeldControls), "
                         f"got {type(disc).__name__}")
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
+    name = _method_name(method)
+    if callback is not None and not callable(callback):
+        raise TypeError(f"callback must be callable or None, got {type(callback).__name__}")
+    if not _is_int(max_iter) or max_iter < 0:
         raise ValueError(f"max_iter must be a non-negative integer, got {max_iter!r}")
-    if eta0 is not None and not (np.isfinite(eta0) and eta0 > 0):
-        raise ValueError(f"eta0 must be a finite float > 0 or None, got {eta0!r}")
-    if not (np.isfinite(ftol) and ftol >= 0):
+    if not (_is_real(gtol) and np.isfinite(gtol) and gtol >= 0):
+        raise ValueError(f"gtol must be a finite float >= 0, got {gtol!r}")
+    if ftol is not None and not (_is_real(ftol) and np.isfinite(ftol) and ftol >= 0):
         raise ValueError(f"ftol must be a finite float >= 0, got {ftol!r}")
-    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
+    if window is not None and (not _is_int(window) or window < 1):
         raise ValueError(f"window must be a positive integer, got {window!r}")
+    if name in ("ilqr", "ddp"):
+        for k, v in (("ftol", ftol), ("window", window)):
+            if v is not None:
+                raise TypeError(f"option {k!r} is not used by method {name!r} (its stopping "
+                                f"tests are gtol and tol)")
+    allowed = list(OPTIONS.get(name, OPTIONS["dai-yuan"]))
+    if isinstance(method, Direction):           # the instance carries beta_max (and beta)
+        allowed = [k for k in allowed if k not in ("beta_max", "beta")]
+    if name in DIRECTIONS or isinstance(method, Direction):
+        step = options.get("step", "supersab")
+        if isinstance(step, StepRule) or step == "constant":
+            allowed = [k for k in allowed if k not in _SUPERSAB]
+            bad = sorted(set(options) & set(_SUPERSAB))
+            if bad:
+                raise TypeError(f"option {bad[0]!r} is not used by step {_step_name(step)!r} "
+                                f"(only by step 'supersab')")
+    for k in options:
+        if k not in allowed:
+            raise TypeError(f"option {k!r} is not used by method {name!r} (its options: "
+                            f"{', '.join(allowed) or 'none'})")
+    return name
 
 
-def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "supersab",
-             max_iter: int = 400, eta0: float | None = None, beta_max: float = 1.0,
-             beta: float = 0.5, d_plus: float = 1.2, d_minus: float = 0.5,
-             d_minus2: float = 0.25, on_increase: str = "reject", gtol: float = 0.0,
-             ftol: float = 0.0, window: int = 50, callback=None, progress: bool = False,
-             **options) -> OptimizeResult:
+def _step_name(step):
+    return type(step).__name__ if isinstance(step, StepRule) else step
+
+
+def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400,
+             gtol: float = 0.0, ftol: float | None = None, window: int | None = None,
+             callback=None, progress: bool = False, **options) -> OptimizeResult:
     """Minimise the discrete cost ``disc.cost(u)`` from ``u0``.
 
     Parameters
     ----------
     disc : Discretization
-        Or a :class:`bptt.controls.HeldControls` (controls held over blocks; not for
+        Or an object with its interface (``N``, ``n_u``, ``check_u``, ``cost``,
+        ``value_and_gradient``, ``simulate``), e.g. a
+        :class:`bptt.controls.HeldControls` (controls held over blocks; not for
         ``"ilqr"``/``"ddp"``), whose block values are then the unknowns.
     u0 : array (N, n_u)
         Initial control; any earlier solution can be used as a warm start.
-    method : str
+    method : str or bptt.directions.Direction
         ``"dai-yuan"`` (eq. (39), the paper's choice), ``"fletcher-reeves"``,
         ``"polak-ribiere"`` (PR+), ``"hestenes-stiefel"``, ``"momentum"``
-        (constant ``beta``), ``"gd"`` (eq. (21), beta = 0); beyond the paper,
+        (constant ``beta``), ``"gd"`` (eq. (21), beta = 0), or a direction
+        rule instance of :mod:`bptt.directions`; beyond the paper,
         ``"l-bfgs-b"`` (scipy's, fed the same gradient), ``"ilqr"`` (Gauss–Newton
         Riccati sweep on the same Jacobians) and ``"ddp"`` (with the dynamics'
-        second derivatives), both of :mod:`bptt.ilqr`, order 1 only; extra
-        keyword ``options`` go to them.
-    step : {"supersab", "constant"}
-        Learning-rate rule: scalar SuperSAB, eq. (38), or a constant ``eta0``.
-    eta0 : float, optional
-        Initial learning rate; default: :func:`bptt.steps.initial_rate`.
-    beta_max : float
-        Cap of eq. (39), applied to every CG rule; 1 is safe, ~1.2 faster.
-    d_plus, d_minus, d_minus2 : float
-        SuperSAB factors ``d+ > 1 > d- > d-- > 0`` of eq. (38).
-    on_increase : {"reject", "paper"}
-        ``"paper"``: keep a step that raises J and shrink eta by ``d--``
-        (eq. (38) as written). ``"reject"`` (default): discard it, shrink eta
-        by ``d--`` and restart from ``-g``.
+        second derivatives), both of :mod:`bptt.ilqr`, order 1 only.
+    max_iter : int
+        Iteration budget (0: no step, ``u0`` is returned).
     gtol : float
-        Stop when ``|g| <= gtol |g0|``.
+        Stop when ``|g| <= gtol |g0|`` (0: off).
     ftol, window : float, int
         Stop when the best cost fell by at most ``ftol |J_best|`` over the last
-        ``window`` accepted iterations (0: off, the paper runs a fixed M); also
-        for ``"l-bfgs-b"``.
+        ``window`` accepted iterations (default 0: off, the paper runs a fixed M;
+        window 50). Not for ``"ilqr"``/``"ddp"``.
     callback : callable(iteration, u, cost, grad_norm) -> bool, optional
         Called after every accepted step; return True to stop.
     progress : bool
         Show a progress bar.
+    **options
+        Method-specific (table :data:`OPTIONS`; any other is rejected naming it
+        and the method). CG/GD methods:
+
+        - ``step``: ``"supersab"`` (scalar SuperSAB, eq. (38)), ``"constant"``
+          (``eta0`` throughout) or a step rule instance of :mod:`bptt.steps`;
+        - ``eta0``: initial learning rate; default :func:`bptt.steps.initial_rate`;
+        - ``beta_max`` (1): cap of eq. (39), applied to every CG rule; ``beta``
+          (0.5, ``"momentum"`` only); both are set on a rule instance instead;
+        - ``d_plus, d_minus, d_minus2`` (1.2, 0.5, 0.25): SuperSAB factors
+          ``d+ > 1 > d- > d-- > 0`` of eq. (38), ``step="supersab"`` only;
+        - ``on_increase`` (``step="supersab"`` only): ``"paper"`` keeps a step
+          that raises J and shrinks eta by ``d--`` (eq. (38) as written);
+          ``"reject"`` (default) discards it, shrinks eta by ``d--`` and
+          restarts from ``-g``.
+
+        ``"l-bfgs-b"``: ``maxcor`` (20). ``"ilqr"``/``"ddp"``: ``tol``, ``mu0``,
+        ``mu_min``, ``mu_max``, ``mu_factor``, ``armijo``, ``max_halvings``
+        (see :func:`bptt.ilqr.ilqr`).
 
     Returns
     -------
     OptimizeResult
-        The best iterate, its states and cost, ``status`` / ``success`` /
-        ``message`` saying why the run ended, and the per-iteration ``history``.
+        The best iterate, its states and cost, ``status`` (a
+        :class:`bptt.status.Status`) / ``success`` / ``message`` saying why the
+        run ended (the message names the test that passed or failed), and the
+        per-iteration ``history``.
     """
-    _check(disc, method, max_iter, eta0, ftol, window)
-    if method in ("l-bfgs-b", "ilqr", "ddp"):
-        return _beyond_the_paper(method, disc, u0, max_iter, gtol, ftol, window, callback,
+    name = _check(disc, method, max_iter, gtol, ftol, window, callback, options)
+    if name in ("l-bfgs-b", "ilqr", "ddp"):
+        return _beyond_the_paper(name, disc, u0, max_iter, gtol, ftol, window, callback,
                                  progress, options)
-    if options:
-        raise TypeError(f"unexpected keyword arguments for method {method!r}: {sorted(options)}")
-    direction = direction_rule(method, beta_max, beta)
-    rule = step_rule(step, d_plus, d_minus, d_minus2, on_increase)
+    o = {**LOOP_DEFAULTS, **options}
+    eta0 = o["eta0"]
+    if eta0 is not None and not (_is_real(eta0) and np.isfinite(eta0) and eta0 > 0):
+        raise ValueError(f"eta0 must be a finite float > 0 or None, got {eta0!r}")
+    direction = method if isinstance(method, Direction) else \
+        direction_rule(method, o["beta_max"], o["beta"])
+    if isinstance(o["step"], StepRule):
+        rule = copy.copy(o["step"])
+    else:
+        rule = step_rule(o["step"], o["d_plus"], o["d_minus"], o["d_minus2"], o["on_increase"])
+    ftol = 0.0 if ftol is None else ftol
+    window = 50 if window is None else window
     obj = Objective(disc)
     w, J, g = obj.start(u0)
     rec = Record(w, J, float(np.linalg.norm(g)))
     rule.start(initial_rate(obj.cost, w, J, g) if eta0 is None else eta0, J)
-    d, status, message = -g, "max_iter", f"reached max_iter = {max_iter}"
-    bar, it = progress_bar(progress, max_iter, method), 0
+    d, status, message = -g, Status.MAX_ITER, f"reached max_iter = {max_iter}"
+    bar, it = progress_bar(progress, max_iter, name), 0
+    why = None          # the error of the last non-finite trial step
     for it in range(1, max_iter + 1):
         bar.update(1)
         w_new = w + rule.eta * d
         try:
             J_new, g_new = obj.value_and_gradient(w_new)
-        except NonFiniteError:
-            J_new, g_new = np.inf, None
-        verdict = rule.judge(J_new, J)
-        if verdict == "diverge":
-            what = f"J = {J_new:.3g}" if np.isfinite(J_new) else "the cost became non-finite"
-            status, message = "diverged", (f"diverged at iteration {it}: {what} (eta = "
-                                           f"{rule.eta:.3g}); returning the best iterate")
+        except NonFiniteError as exc:
+            J_new, g_new, why = np.inf, None, exc
+        verdict = rule.judge(J_new, J, rec.best_J)
+        if verdict in ("diverge", "non_finite"):
+            if verdict == "diverge":
+                status, what = Status.DIVERGED, rule.describe(J_new, rec.best_J)
+            else:
+                status, what = Status.NON_FINITE, f"the cost or gradient became non-finite ({why})"
+            message = (f"{status.value} at iteration {it}: {what} (eta = {rule.eta:.3g}); "
+                       f"returning the best iterate")
             rec.add(rec.best_J, np.nan, rule.eta, np.nan, False)
             break
         if verdict == "reject":
@@ -135,9 +223,11 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
             d = -g
             rec.add(J, float(np.linalg.norm(g)), rule.eta, 0.0, False)
             if rule.exhausted():
-                status, message = _no_decrease(rule, it, J, g)
+                status, message = _no_decrease(
+                    rule, it, J, g, (why or "J = inf") if not np.isfinite(J_new) else None)
                 break
             continue
+        why = None
         rule.accepted(J_new, J, g_new, g)
         d, b_used = direction.next(g_new, g, d)
         w, J, g = w_new, J_new, g_new
@@ -145,22 +235,23 @@ def minimize(disc: Discretization, u0, method: str = "dai-yuan", step: str = "su
         rec.take(w, J)
         rec.add(J, gn, rule.eta, b_used, True)
         bar.set_postfix(J=f"{J:.6g}", refresh=False)
-        stop = _converged(rec, it, gn, gtol, ftol, window)
+        stop = _converged(rec, obj, w, J, it, gn, gtol, ftol, window)
         if stop:
-            status, message = "converged", stop
+            status, message = stop
             break
         if callback is not None and callback(it, w.reshape(obj.shape), J, gn):
-            status, message = "callback", f"stopped by callback at iteration {it}"
+            status, message = Status.CALLBACK, f"stopped by callback at iteration {it}"
             break
     bar.close()
-    return make_result(disc, rec, status, message, it, obj.n_eval, method, rule.eta0)
+    return make_result(disc, rec, status, message, it, obj.n_eval, name, rule.eta0)
 
 
 def _beyond_the_paper(method, disc, u0, max_iter, gtol, ftol, window, callback, progress,
                       options):
     if method == "l-bfgs-b":
         from .lbfgsb import lbfgsb
-        return lbfgsb(disc, u0, max_iter=max_iter, gtol=gtol, ftol=ftol, window=window,
+        return lbfgsb(disc, u0, max_iter=max_iter, gtol=gtol,
+                      ftol=0.0 if ftol is None else ftol, window=50 if window is None else window,
                       callback=callback, progress=progress, **options)
     from . import ilqr
     solver = ilqr.ilqr if method == "ilqr" else ilqr.ddp
@@ -168,18 +259,25 @@ def _beyond_the_paper(method, disc, u0, max_iter, gtol, ftol, window, callback, 
                   **options)
 
 
-def _no_decrease(rule, it, J, g):
+def _no_decrease(rule, it, J, g, why=None):
     """Status when every trial step raised the cost until ``eta`` collapsed.
 
-    Converged if even the first rate's predicted first-order decrease
+    Non-finite if the last trial step gave a NaN/inf cost or gradient (``why``,
+    its error). Converged if even the first rate's predicted first-order decrease
     ``eta0 |g|^2`` is below ``1e-12 |J|`` (a stationary point to working
     precision, e.g. a start at the optimum); otherwise no progress.
     """
+    gn = float(np.sqrt(g @ g))
+    if why is not None:
+        return Status.NON_FINITE, (
+            f"stopped at iteration {it}: the trial steps down to eta = {rule.eta:.3g} gave a "
+            f"non-finite cost or gradient ({why}); |g| = {gn:.3g}, not converged")
     pred = rule.eta0 * float(g @ g)
     if pred <= 1e-12 * max(abs(J), 1e-300):
-        return "converged", (f"converged: no decrease possible at working precision after {it} "
-                             f"iterations (eta0 |g|^2 = {pred:.3g}, J = {J:.6g})")
-    return "no_progress", (f"stopped at iteration {it}: no decrease found (eta = {rule.eta:.3g}, "
-                           f"|g| = {np.sqrt(g @ g):.3g})")
+        return Status.CONVERGED, (
+            f"converged: no decrease possible at working precision after {it} iterations "
+            f"(eta0 |g|^2 = {pred:.3g} <= 1e-12 |J|, J = {J:.6g})")
+    return Status.NO_PROGRESS, (f"stopped at iteration {it}: no decrease found (eta = "
+                                f"{rule.eta:.3g}, |g| = {gn:.3g}); not converged")
 
 

@@ -14,12 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .discrete import Discretization, NonFiniteError
+from .status import Status
 
-__all__ = ["OptimizeResult", "STATUSES", "Objective", "Record", "make_result", "stall_message",
-           "progress_bar"]
+__all__ = ["OptimizeResult", "STATUSES", "Status", "Objective", "Record", "make_result",
+           "stall_message", "progress_bar"]
 
-#: how a run ended; ``success`` is True for the first three
-STATUSES = ("converged", "max_iter", "callback", "diverged", "no_progress")
+#: the values of :class:`~bptt.status.Status`; ``success`` is True for the first three
+STATUSES = tuple(s.value for s in Status)
 
 
 @dataclass
@@ -27,17 +28,24 @@ class OptimizeResult:
     """Outcome of :func:`minimize`.
 
     ``u`` is the best iterate found and ``states`` its trajectory ``x(0..N)``;
-    ``status`` is one of :data:`STATUSES`:
+    ``status`` is a :class:`~bptt.status.Status` (equal to its string, one of
+    :data:`STATUSES`):
 
-    - ``"converged"``: a stopping test held (``gtol``, ``ftol`` over ``window``,
-      an exactly zero gradient, or no decrease possible at working precision);
+    - ``"converged"``: a stated test held on finite numbers (``gtol``, ``ftol``
+      over ``window``, iLQR's predicted decrease, an exactly zero gradient
+      confirmed by central differences, or no decrease possible at working
+      precision); ``message`` names the test;
     - ``"max_iter"``: the iteration budget was used up (the paper's fixed M);
     - ``"callback"``: the callback asked to stop;
-    - ``"diverged"``: the cost became non-finite or exceeded ``1e8 |J0|``;
-    - ``"no_progress"``: no step decreased the cost although the gradient is not small.
+    - ``"diverged"``: the cost grew or fell without bound (see
+      :mod:`bptt.steps`);
+    - ``"non_finite"``: the cost or gradient became NaN/inf and no finite step
+      was found;
+    - ``"no_progress"``: no step decreased the cost and no stopping test holds.
 
-    ``success`` is True for the first three. ``history`` holds one entry per
-    iteration (index 0: the start): cost, grad_norm, eta, beta, time, accepted.
+    ``success`` is True for the first three (the run ended as asked, no failure
+    detected). ``history`` holds one entry per iteration (index 0: the start):
+    cost, grad_norm, eta, beta, time, accepted (iLQR/DDP add reg).
     """
     u: np.ndarray
     states: np.ndarray
@@ -52,12 +60,14 @@ class OptimizeResult:
     eta0: float = float("nan")
 
     def __post_init__(self):
-        if self.status not in STATUSES:
-            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+        self.status = Status.of(self.status)
+        if self.success != self.status.success:
+            raise ValueError(f"success must be {self.status.success} for status "
+                             f"{self.status.value!r}, got {self.success!r}")
 
     def __repr__(self):
         return (f"OptimizeResult(method={self.method!r}, cost={self.cost:.10g}, "
-                f"n_iter={self.n_iter}, status={self.status!r}, message={self.message!r})")
+                f"n_iter={self.n_iter}, status={self.status.value!r}, message={self.message!r})")
 
 
 class Objective:
@@ -89,17 +99,30 @@ class Objective:
 
 
 class Record:
-    """Per-iteration history and the best iterate."""
-    keys = ("cost", "grad_norm", "eta", "beta", "time", "accepted")
+    """Per-iteration history and the best iterate.
 
-    def __init__(self, w, J, gn):
+    ``extra`` names further float columns (e.g. iLQR's ``reg``), passed to
+    :meth:`add` as keywords (NaN when left out).
+    """
+    base = ("cost", "grad_norm", "eta", "beta", "time", "accepted")
+
+    def __init__(self, w, J, gn, extra=(), **first):
         self.rows, self.t0 = [], time.perf_counter()
+        self.keys = self.base + tuple(extra)
+        self._extra = tuple(extra)
         self.best_w, self.best_J, self.g0 = w.copy(), J, gn
+        self.J0 = J
         self._running_best = []     # best accepted cost so far, one entry per accepted row
-        self.add(J, gn, np.nan, np.nan, True)
+        self.add(J, gn, np.nan, np.nan, True, **first)
 
-    def add(self, J, gn, eta, beta, accepted):
-        self.rows.append((J, gn, eta, beta, time.perf_counter() - self.t0, accepted))
+    def add(self, J, gn, eta, beta, accepted, **extra):
+        row = (J, gn, eta, beta, time.perf_counter() - self.t0, accepted)
+        if self._extra or extra:
+            unknown = set(extra) - set(self._extra)
+            if unknown:
+                raise TypeError(f"unknown history columns {sorted(unknown)}")
+            row += tuple(extra.get(k, np.nan) for k in self._extra)
+        self.rows.append(row)
         if accepted:
             prev = self._running_best[-1] if self._running_best else np.inf
             self._running_best.append(min(prev, J))
@@ -127,9 +150,12 @@ def stall_message(ftol, window, it):
 
 
 def make_result(disc, rec, status, message, it, n_eval, method, eta0=float("nan")):
+    """The :class:`OptimizeResult` of the best iterate of ``rec``; ``status`` a
+    :class:`~bptt.status.Status` (or its string), ``success`` follows from it."""
+    status = Status.of(status)
     u = rec.best_w.reshape(disc.N, disc.n_u).copy()
     return OptimizeResult(u=u, states=disc.simulate(u), cost=float(rec.best_J),
-                          success=status in STATUSES[:3], status=status, message=message,
+                          success=status.success, status=status, message=message,
                           n_iter=it, n_eval=n_eval, method=method, history=rec.as_dict(),
                           eta0=float(eta0))
 

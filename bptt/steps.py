@@ -2,8 +2,15 @@
 
 A step rule owns the rate ``eta`` of ``w(i+1) = w(i) + eta d(i)`` and decides
 what a trial step's cost means: :meth:`judge` returns ``"accept"``,
-``"reject"`` (discard the step, shrink ``eta``, restart from ``-g``) or
-``"diverge"`` (stop, keep the best iterate).
+``"reject"`` (discard the step, shrink ``eta``, restart from ``-g``),
+``"diverge"`` (the cost grows or falls without bound: stop, keep the best
+iterate) or ``"non_finite"`` (a NaN/inf cost that the rule does not reject).
+
+Divergence, shared by every rule: a trial cost above ``J_best + GROWTH_FACTOR
+max(|J0|, |J_best|)`` or ``DIVERGENCE_FACTOR |J0|`` (a run away from its
+best, e.g. a constant ``eta`` beyond the stability limit ``2 / lambda_max``
+of eq. (21)), or below ``-DIVERGENCE_FACTOR max(|J0|, 1)`` (a cost unbounded
+below).
 """
 
 from __future__ import annotations
@@ -11,10 +18,14 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["StepRule", "SuperSAB", "ConstantStep", "step_rule", "initial_rate",
-           "DIVERGENCE_FACTOR"]
+           "DIVERGENCE_FACTOR", "GROWTH_FACTOR"]
 
-#: an accepted cost above this multiple of max(|J0|, tiny) counts as divergence
+#: a cost above this multiple of max(|J0|, tiny), or below minus this multiple of
+#: max(|J0|, 1), counts as divergence
 DIVERGENCE_FACTOR = 1e8
+#: a cost more than this multiple of max(|J0|, |J_best|) above the best counts as divergence
+#: (eq. (38)'s kept increases are transients of a few times J, not thousands)
+GROWTH_FACTOR = 1e3
 
 
 class StepRule:
@@ -30,11 +41,26 @@ class StepRule:
         self.J0 = float(J0)
         return self
 
-    def _diverged(self, J_new) -> bool:
-        return not np.isfinite(J_new) or J_new > DIVERGENCE_FACTOR * max(abs(self.J0), 1e-300)
+    def _diverged(self, J_new, J_best) -> bool:
+        J0 = self.J0
+        return (J_new > DIVERGENCE_FACTOR * max(abs(J0), 1e-300)
+                or J_new - J_best > GROWTH_FACTOR * max(abs(J0), abs(J_best), 1e-300)
+                or J_new < -DIVERGENCE_FACTOR * max(abs(J0), 1.0))
 
-    def judge(self, J_new, J) -> str:
-        return "diverge" if self._diverged(J_new) else "accept"
+    def judge(self, J_new, J, J_best=None) -> str:
+        """Verdict on a trial cost ``J_new`` from ``J`` (``J_best``: the best so far,
+        default ``J``)."""
+        if not np.isfinite(J_new):
+            return "non_finite"
+        return "diverge" if self._diverged(J_new, J if J_best is None else J_best) else "accept"
+
+    def describe(self, J_new, J_best) -> str:
+        """Why ``judge`` said ``"diverge"``: the test that held, in words."""
+        if J_new < -DIVERGENCE_FACTOR * max(abs(self.J0), 1.0):
+            return (f"J = {J_new:.3g} < -{DIVERGENCE_FACTOR:g} max(|J0|, 1): the cost is "
+                    f"unbounded below")
+        return (f"J = {J_new:.3g} exceeds the best {J_best:.6g} by more than "
+                f"{GROWTH_FACTOR:g} max(|J0|, |J_best|) (or {DIVERGENCE_FACTOR:g} |J0|)")
 
     def rejected(self):
         """Update ``eta`` after a rejected trial step."""
@@ -72,10 +98,10 @@ class SuperSAB(StepRule):
         self.d_plus, self.d_minus, self.d_minus2 = float(d_plus), float(d_minus), float(d_minus2)
         self.on_increase = on_increase
 
-    def judge(self, J_new, J):
+    def judge(self, J_new, J, J_best=None):
         if self.on_increase == "reject" and (not np.isfinite(J_new) or J_new > J):
             return "reject"
-        return super().judge(J_new, J)
+        return super().judge(J_new, J, J_best)
 
     def rejected(self):
         self.eta *= self.d_minus2
