@@ -63,17 +63,15 @@ fall back to regularised gradient steps there and need ~100 iterations.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from . import _ilqr_kernels as IK
 from .discrete import Discretization, NonFiniteError
-from .result import OptimizeResult, progress_bar
+from .result import OptimizeResult, Record, make_result, progress_bar
+from .status import Status, zero_gradient_message, zero_gradient_refuted
+from .steps import DIVERGENCE_FACTOR
 
 __all__ = ["ilqr", "ddp"]
-
-_HIST = ("cost", "grad_norm", "eta", "beta", "time", "accepted", "reg")
 
 
 def ilqr(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callback=None,
@@ -145,10 +143,10 @@ def _options(disc, max_iter, tol, options):
         raise ValueError(f"max_iter must be a non-negative integer, got {max_iter!r}")
     if not (np.isfinite(tol) and tol >= 0):
         raise ValueError(f"tol must be a finite float >= 0, got {tol!r}")
-    unknown = set(options) - set(_DEFAULTS)
+    unknown = sorted(set(options) - set(_DEFAULTS))
     if unknown:
-        raise TypeError(f"unexpected keyword arguments for iLQR/DDP: {sorted(unknown)} "
-                        f"(known: {sorted(_DEFAULTS)})")
+        raise TypeError(f"option {unknown[0]!r} is not used by method 'ilqr'/'ddp' (its "
+                        f"options: max_iter, tol, callback, progress, {', '.join(_DEFAULTS)})")
     o = dict(_DEFAULTS, **options)
     for name in ("gtol", "mu0", "mu_min", "mu_max", "armijo"):
         v = o[name]
@@ -248,18 +246,18 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
         tr = disc.trajectory(u)
     except NonFiniteError as exc:
         raise NonFiniteError(f"u0 gives a non-finite cost: {exc}") from exc
-    t0 = time.perf_counter()
     model = _Model(disc, method == "ddp")
     if not model.linearize(tr):
         raise NonFiniteError("u0 gives non-finite Jacobians or Hessians")
     J, n_eval = tr.cost, 1
     gn = g0 = float(np.linalg.norm(model.G))
     mu = _Mu(o["mu0"], o["mu_min"], o["mu_max"], o["mu_factor"])
-    rows = [(J, gn, np.nan, np.nan, 0.0, True, mu.mu)]
+    rec = Record(tr.u.ravel(), J, g0, extra=("reg",), reg=mu.mu)
+    floor = -DIVERGENCE_FACTOR * max(abs(J), 1.0)
     U_try, X_try = np.empty_like(u), np.empty_like(tr.x)
     alphas = 0.5 ** np.arange(o["max_halvings"] + 1)
     bar = progress_bar(progress, max_iter, method)
-    status, message, it = "max_iter", f"reached max_iter = {max_iter}", 0
+    status, message, it = Status.MAX_ITER, f"reached max_iter = {max_iter}", 0
 
     def mu_floor():
         # when mu has to grow, start where the gradient part of the step, G / (mu tau), moves
@@ -274,29 +272,38 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
         return True
 
     def stop_test(it):
-        """Before a step: converged if the model predicts (almost) nothing more."""
+        """Before a step: ``(status, message)`` if the model predicts (almost) nothing more."""
         if gn == 0.0:
-            return f"converged: the gradient is exactly zero after {it} iterations"
+            # the sweep's gradient comes from the same Jacobians: check it against the
+            # Discretization's adjoint and the cost itself before claiming a stationary point
+            G_adj = disc.gradient(model.tr.u)
+            slope = (float(np.max(np.abs(G_adj))) if np.any(G_adj != 0.0) else
+                     zero_gradient_refuted(lambda w: disc.cost(w.reshape(u.shape)),
+                                           model.tr.u.ravel(), J))
+            if slope is not None:
+                return Status.NO_PROGRESS, zero_gradient_message(slope, it)
+            return Status.CONVERGED, (f"converged: the gradient is exactly zero after {it} "
+                                      f"iterations (confirmed by central differences of the cost)")
         if o["gtol"] > 0 and gn <= o["gtol"] * g0:
-            return f"converged: |g| <= {o['gtol']:g} |g0| after {it} iterations"
+            return Status.CONVERGED, f"converged: |g| <= {o['gtol']:g} |g0| after {it} iterations"
         pred = -(model.dV[0] + model.dV[1])
         # a large mu also makes the predicted decrease small: then demand a small gradient
         if pred <= tol * abs(J) and (mu.mu <= o["mu_min"] or gn <= np.sqrt(tol) * g0):
-            return (f"converged: predicted decrease {pred:.3g} <= {tol:g} |J| after {it} "
-                    f"iterations")
+            return Status.CONVERGED, (f"converged: predicted decrease {pred:.3g} <= {tol:g} |J| "
+                                      f"after {it} iterations")
         return None
 
     swept = regularised_sweep()
     for it in range(1, max_iter + 1):
         if not swept:
-            status, message = "no_progress", (
+            status, message = Status.NO_PROGRESS, (
                 f"stopped after {it - 1} iterations: Q_uu not positive definite up to "
                 f"mu = {o['mu_max']:g}")
             it -= 1
             break
         stop = stop_test(it - 1)
         if stop:
-            status, message, it = "converged", stop, it - 1
+            (status, message), it = stop, it - 1
             break
         mu_used = mu.mu
         accepted = None
@@ -317,20 +324,19 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
             # finite cost but non-finite derivatives there: reject the step
             accepted = None
             if not model.linearize(tr):
-                status, message = "diverged", (
-                    f"diverged at iteration {it}: the derivatives became non-finite")
-                rows.append((J, np.nan, np.nan, np.nan, time.perf_counter() - t0, False,
-                             mu_used))
+                status, message = Status.NON_FINITE, (
+                    f"stopped at iteration {it}: the derivatives became non-finite")
+                rec.add(J, np.nan, np.nan, np.nan, False, reg=mu_used)
                 break
         if accepted is None:
-            rows.append((J, gn, np.nan, np.nan, time.perf_counter() - t0, False, mu_used))
+            rec.add(J, gn, np.nan, np.nan, False, reg=mu_used)
             if -slope <= tol * abs(J) and gn <= np.sqrt(tol) * g0:
-                status, message = "converged", (
+                status, message = Status.CONVERGED, (
                     f"converged: no decrease resolvable at working precision after {it} "
                     f"iterations (slope {slope:.3g}, |g| = {gn:.3g})")
                 break
             if not mu.increase(mu_floor()):
-                status, message = "no_progress", (
+                status, message = Status.NO_PROGRESS, (
                     f"stopped at iteration {it}: no step decreased the cost up to "
                     f"mu = {o['mu_max']:g} (|g| = {gn:.3g})")
                 break
@@ -338,25 +344,26 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
             continue
         tr, J = tr_new, tr_new.cost
         gn = float(np.linalg.norm(model.G))
-        rows.append((J, gn, accepted, np.nan, time.perf_counter() - t0, True, mu_used))
+        rec.take(tr.u.ravel(), J)
+        rec.add(J, gn, accepted, np.nan, True, reg=mu_used)
         bar.set_postfix(J=f"{J:.10g}", refresh=False)
+        if J < floor:
+            status, message = Status.DIVERGED, (
+                f"diverged at iteration {it}: J = {J:.3g} < -{DIVERGENCE_FACTOR:g} max(|J0|, 1): "
+                f"the cost is unbounded below")
+            break
         if accepted >= 0.5:
             mu.decrease()
         elif accepted < 0.125:          # the model held only for a short step: trust it less
             mu.increase(mu_floor())
         if callback is not None and callback(it, tr.u.copy(), J, gn):
-            status, message = "callback", f"stopped by callback at iteration {it}"
+            status, message = Status.CALLBACK, f"stopped by callback at iteration {it}"
             break
         swept = regularised_sweep()
     else:
         if swept:
             stop = stop_test(max_iter)
             if stop:
-                status, message = "converged", stop
+                status, message = stop
     bar.close()
-    hist = {k: np.array(c, dtype=bool if k == "accepted" else float)
-            for k, c in zip(_HIST, zip(*rows))}
-    return OptimizeResult(u=tr.u.copy(), states=tr.x.copy(), cost=float(tr.cost),
-                          success=status in ("converged", "max_iter", "callback"),
-                          status=status, message=message, n_iter=it, n_eval=n_eval,
-                          method=method, history=hist, eta0=float("nan"))
+    return make_result(disc, rec, status, message, it, n_eval, method)

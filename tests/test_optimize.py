@@ -254,7 +254,7 @@ def test_nan_dynamics_for_large_u_does_not_raise(on_increase):
     assert np.max(res.u) <= 3.0
     if on_increase == "paper":
         # eq. (38) as written has no rule for a non-finite J: the run stops, keeping u0
-        assert res.status == "diverged" and not res.success and "non-finite" in res.message
+        assert res.status == "non_finite" and not res.success and "non-finite" in res.message
         assert res.cost <= d.cost(u0)
     else:
         # x(1) is largest for the rate-maximising u = 2.75 (d/du (u + sqrt(3-u)) = 0), which

@@ -105,7 +105,7 @@ def test_supersab_judgement():
     assert rej.judge(np.inf, 10.0) == "reject"
     pap = S.SuperSAB(on_increase="paper").start(1.0, 10.0)
     assert pap.judge(11.0, 10.0) == "accept"
-    assert pap.judge(np.inf, 10.0) == "diverge"
+    assert pap.judge(np.inf, 10.0) == "non_finite"
     assert pap.judge(2e9, 1e3) == "diverge"            # > 1e8 |J0|
     with pytest.raises(ValueError, match="d_minus2"):
         S.SuperSAB(d_plus=0.9)
@@ -118,7 +118,13 @@ def test_constant_step():
     r.accepted(2.0, 1.0, np.ones(2), np.ones(2))
     r.rejected()
     assert r.eta == 0.1
-    assert r.judge(1e7, 1.0) == "accept" and r.judge(1e9, 1.0) == "diverge"
+    # growth beyond GROWTH_FACTOR max(|J0|, |J_best|) above the best, or a cost unbounded below
+    assert r.judge(900.0, 1.0) == "accept" and r.judge(1002.0, 1.0) == "diverge"
+    assert r.judge(1002.0, 1.0, J_best=0.5) == "diverge"
+    assert r.judge(3000.0, 5.0, J_best=5.0) == "accept"
+    assert r.judge(-5e7, 1.0) == "accept" and r.judge(-2e8, 1.0) == "diverge"
+    assert r.judge(np.nan, 1.0) == "non_finite"
+    assert "unbounded below" in r.describe(-2e8, 1.0)
     with pytest.raises(ValueError, match="step"):
         S.step_rule("armijo")
 
