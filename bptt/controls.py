@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from .discrete import Discretization, control_array
+from .optimize import minimize
 
 __all__ = ["HeldControls", "coarse_to_fine"]
 
@@ -86,10 +87,16 @@ def coarse_to_fine(disc: Discretization, u0, holds=(16, 4, 1), method: str = "l-
     grid, with the histories of all stages concatenated (times from the start of the first),
     and the list of per-stage results.
     """
-    from .optimize import minimize
+    if not isinstance(disc, Discretization):
+        raise TypeError(f"disc must be a bptt.Discretization, got {type(disc).__name__}")
     holds = tuple(holds)
-    if not holds or holds[-1] != 1:
-        raise ValueError(f"holds must end with 1 (the full grid), got {holds!r}")
+    if not holds or holds[-1] != 1 or any(
+            isinstance(h, bool) or not isinstance(h, (int, np.integer)) or not 1 <= h <= disc.N
+            for h in holds):
+        raise ValueError(f"holds must be integers from 1 to N = {disc.N} ending with 1 (the "
+                         f"full grid), got {holds!r}")
+    if final_options is not None and not isinstance(final_options, dict):
+        raise TypeError(f"final_options must be a dict or None, got {type(final_options).__name__}")
     u = disc.check_u(u0)
     stages, t_off, hist = [], 0.0, []
     for h in holds:

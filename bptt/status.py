@@ -62,31 +62,37 @@ class Status(str, enum.Enum):
 def zero_gradient_refuted(cost, w, J):
     """Check an exactly zero gradient at ``w`` by central differences of ``cost``.
 
-    Along two fixed test directions ``d`` (unit norm, step
-    ``h = 1e-4 max(1, |w|_max)``) the odd part ``J(w + h d) - J(w - h d)``
-    (``2 h`` times the slope) must not exceed the even part
-    ``J(w + h d) + J(w - h d) - 2 J`` (``h^2`` times the curvature) nor the
-    rounding level ``1e3 eps |J|``. At a true stationary point the odd part is
-    ``O(h^3)``; a wrong derivative (e.g. an all-zero user Jacobian) leaves a
-    slope of order one. Returns None when the zero is confirmed, else the
-    measured slope. ``cost(w)`` may raise ``FloatingPointError`` (a
-    non-finite cost): then the zero cannot be checked and is confirmed only
-    if every finite probe agrees.
+    Along two fixed test directions ``d`` (unit norm) the step ``h`` grows from
+    ``1e-4 max(1, |w|_max)`` by tens (up to ``max(1, |w|_max)``) until the cost
+    changes by more than its rounding level ``1e3 eps |J|``; there the odd part
+    ``J(w + h d) - J(w - h d)`` (``2 h`` times the slope) must not exceed the
+    even part ``J(w + h d) + J(w - h d) - 2 J`` (``h^2`` times the curvature).
+    At a true stationary point the odd part is ``O(h^3)``; a wrong derivative
+    (e.g. an all-zero user Jacobian, or a difference quotient lost in the
+    rounding of a large cost) leaves a slope. Returns None when the zero is
+    confirmed (or the cost does not change along ``d`` at all), else the
+    measured slope. ``cost(w)`` may raise ``FloatingPointError``: that probe
+    is skipped.
     """
     w = np.asarray(w, dtype=float).ravel()
-    h = 1e-4 * max(1.0, float(np.max(np.abs(w)))) if w.size else 1e-4
+    scale = max(1.0, float(np.max(np.abs(w)))) if w.size else 1.0
+    noise = 1e3 * np.finfo(float).eps * abs(J)
     rng = np.random.default_rng(20110611)
     for d in (np.ones(w.size), rng.standard_normal(w.size)):
         d = d / np.linalg.norm(d)
-        try:
-            Jp, Jm = cost(w + h * d), cost(w - h * d)
-        except FloatingPointError:
-            continue
-        if not (np.isfinite(Jp) and np.isfinite(Jm)):
-            continue
-        odd, even = abs(Jp - Jm), abs(Jp + Jm - 2.0 * J)
-        if odd > max(even, 1e3 * np.finfo(float).eps * abs(J)):
-            return (Jp - Jm) / (2.0 * h)
+        for h in scale * 10.0 ** np.arange(-4, 1):
+            try:
+                Jp, Jm = cost(w + h * d), cost(w - h * d)
+            except FloatingPointError:
+                break
+            if not (np.isfinite(Jp) and np.isfinite(Jm)):
+                break
+            odd, even = abs(Jp - Jm), abs(Jp + Jm - 2.0 * J)
+            if max(odd, even) <= noise:
+                continue                    # not resolved yet: a longer step
+            if odd > even:
+                return (Jp - Jm) / (2.0 * h)
+            break
     return None
 
 
