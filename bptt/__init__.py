@@ -16,6 +16,9 @@ minimize(disc, u0, method="dai-yuan", step="supersab", ...) -> OptimizeResult
     Gradient descent, SuperSAB and nonlinear conjugate gradients, eqs. (21), (37)–(39).
 adams_bashforth_coefficients(k)
     The coefficients ``a_j^(k)`` of eq. (15), derived exactly.
+Status
+    How a run ended (``"converged"``, ``"max_iter"``, ``"callback"``, ``"diverged"``,
+    ``"non_finite"``, ``"no_progress"``), shared by every method; ``OptimizeResult.status``.
 Trajectory, NonFiniteError, ParamLayout
     One forward pass; the error for NaN/inf; named fields of a parameter array.
 
@@ -30,10 +33,11 @@ from .adams import adams_bashforth_coefficients, adams_bashforth_fractions
 from .discrete import Discretization, NonFiniteError, Trajectory, discretize
 from .optimize import minimize
 from .result import OptimizeResult
+from .status import Status
 from .layout import ParamLayout
 from .problem import Problem
 
-__all__ = ["Problem", "discretize", "Discretization", "minimize", "OptimizeResult",
+__all__ = ["Problem", "discretize", "Discretization", "minimize", "OptimizeResult", "Status",
            "NonFiniteError", "Trajectory", "ParamLayout", "adams_bashforth_coefficients",
            "adams_bashforth_fractions"]
 __version__ = "0.1.0"

@@ -85,7 +85,8 @@ def coarse_to_fine(disc: Discretization, u0, holds=(16, 4, 1), method: str = "l-
     for the full grid.
     Returns ``(result, stages)``: the final :class:`~bptt.OptimizeResult` on the full
     grid, with the histories of all stages concatenated (times from the start of the first),
-    and the list of per-stage results.
+    its status that of the full-grid stage (its message also names any earlier stage that
+    did not succeed), and the list of per-stage results.
     """
     if not isinstance(disc, Discretization):
         raise TypeError(f"disc must be a bptt.Discretization, got {type(disc).__name__}")
@@ -110,7 +111,11 @@ def coarse_to_fine(disc: Discretization, u0, holds=(16, 4, 1), method: str = "l-
         t_off = float(hh["time"][-1])
         hist.append(hh if not hist else {k: v[1:] for k, v in hh.items()})
         stages.append(r)
-    final = replace(stages[-1],
+    failed = [f"hold {h}: {s.status.value}" for h, s in zip(holds[:-1], stages[:-1])
+              if not s.success]
+    message = stages[-1].message + (f" (earlier stages that failed: {'; '.join(failed)})"
+                                    if failed else "")
+    final = replace(stages[-1], message=message,
                     history={k: np.concatenate([h[k] for h in hist]) for k in hist[0]},
                     n_iter=sum(s.n_iter for s in stages), n_eval=sum(s.n_eval for s in stages),
                     method=f"coarse-to-fine {method} (holds {', '.join(map(str, holds))})")

@@ -44,7 +44,9 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, ftol: float = 0.0,
     and central differences of the cost confirm it); a line search that ends
     with no decrease (scipy's ``ABNORMAL`` or ``RELATIVE REDUCTION OF F <=
     FACTR*EPSMCH``, which with its ``ftol`` off means the last step did not
-    decrease J) is ``"no_progress"``, or ``"non_finite"`` if it met NaN/inf;
+    decrease J) is ``"converged"`` only if the quasi-Newton model predicts a
+    further decrease ``g' H^-1 g / 2 <= 1e-12 |J|`` (nothing left at working
+    precision), else ``"no_progress"``, or ``"non_finite"`` if it met NaN/inf;
     a cost below ``-1e8 max(|J0|, 1)`` is ``"diverged"`` (unbounded below).
     ``max_iter = 0`` returns ``u0`` without a step.
     """
@@ -142,6 +144,14 @@ def _final_status(obj, rec, res, last, why, nit, max_iter, gtol):
         return Status.NON_FINITE, (
             f"stopped at iteration {nit}: the line search met a non-finite cost or gradient "
             f"({why}) and found no decrease; {rel}, not converged ({scipy_says})")
+    J = rec.best_J
+    pred = 0.5 * float(gv @ res.hess_inv.matvec(gv)) if hasattr(res, "hess_inv") else np.inf
+    if 0.0 <= pred <= 1e-12 * abs(J):
+        return Status.CONVERGED, (
+            f"converged: the quasi-Newton model predicts a further decrease "
+            f"g' H^-1 g / 2 = {pred:.3g} <= 1e-12 |J| after {nit} iterations (nothing left at "
+            f"working precision; {scipy_says})")
     return Status.NO_PROGRESS, (
         f"stopped at iteration {nit}: the line search found no decrease and no stopping test "
-        f"holds ({rel}); not converged ({scipy_says})")
+        f"holds ({rel}, model-predicted decrease {pred:.3g} > 1e-12 |J|); not converged "
+        f"({scipy_says})")

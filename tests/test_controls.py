@@ -66,7 +66,17 @@ def test_bad_input_rejected(nonlinear):
     P = HeldControls(d, 4)
     with pytest.raises(ValueError, match=r"w must have shape \(blocks, n_u\) = \(5, "):
         P.cost(np.zeros((20, d.n_u)))
-    with pytest.raises(ValueError, match="holds must end with 1"):
+    with pytest.raises(ValueError, match="holds must be integers from 1 to N = 20 ending with 1"):
         coarse_to_fine(d, np.zeros((20, d.n_u)), holds=(4, 2))
     with pytest.raises(TypeError, match="disc must be a bptt.Discretization"):
         bptt.minimize(P, np.zeros((5, d.n_u)), method="ilqr")
+
+
+def test_optimize_does_not_import_controls():
+    """minimize accepts HeldControls by its interface, so optimize needs no import of controls
+    (controls imports minimize: one direction only)."""
+    import ast
+    import pathlib
+    src = pathlib.Path(bptt.__file__).with_name("optimize.py").read_text()
+    imported = {n.module for n in ast.walk(ast.parse(src)) if isinstance(n, ast.ImportFrom)}
+    assert "controls" not in imported and None not in imported

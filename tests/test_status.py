@@ -199,6 +199,18 @@ def test_stalled_lbfgsb_is_no_progress():
     assert r.n_iter < 500
     assert r.status == "no_progress" and not r.success
     assert "no stopping test holds" in r.message and "not converged" in r.message
+    assert "> 1e-12 |J|" in r.message
+
+
+def test_lbfgsb_at_the_optimum_is_converged_at_working_precision():
+    """Without gtol/ftol, L-BFGS-B on the LQ problem ends when J stops falling; that is
+    "converged" only because the quasi-Newton model predicts nothing left (checked against
+    the discrete Riccati optimum)."""
+    d = bptt.discretize(make_lq(), 50, jacobian="analytic")
+    J_opt = bptt.examples.lq_discrete_optimum(make_lq(), 50)
+    r = bptt.minimize(d, np.zeros((50, 1)), method="l-bfgs-b", max_iter=400)
+    assert r.status == "converged" and "<= 1e-12 |J|" in r.message
+    assert abs(r.cost - J_opt) <= 1e-9 * abs(J_opt)
 
 
 # ---------------------------------------------------------------- options
