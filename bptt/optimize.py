@@ -211,11 +211,12 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
         verdict = rule.judge(J_new, J, rec.best_J)
         if verdict in ("diverge", "non_finite"):
             if verdict == "diverge":
-                status, what = Status.DIVERGED, rule.describe(J_new, rec.best_J)
+                status, what = Status.DIVERGED, f"diverged at iteration {it}: " + \
+                    rule.describe(J_new, rec.best_J)
             else:
-                status, what = Status.NON_FINITE, f"the cost or gradient became non-finite ({why})"
-            message = (f"{status.value} at iteration {it}: {what} (eta = {rule.eta:.3g}); "
-                       f"returning the best iterate")
+                status, what = Status.NON_FINITE, (f"stopped at iteration {it}: the cost or "
+                                                   f"gradient became non-finite ({why or 'J = inf'})")
+            message = f"{what} (eta = {rule.eta:.3g}); returning the best iterate"
             rec.add(rec.best_J, np.nan, rule.eta, np.nan, False)
             break
         if verdict == "reject":

@@ -6,11 +6,13 @@ what a trial step's cost means: :meth:`judge` returns ``"accept"``,
 ``"diverge"`` (the cost grows or falls without bound: stop, keep the best
 iterate) or ``"non_finite"`` (a NaN/inf cost that the rule does not reject).
 
-Divergence, shared by every rule: a trial cost above ``J_best + GROWTH_FACTOR
-max(|J0|, |J_best|)`` or ``DIVERGENCE_FACTOR |J0|`` (a run away from its
-best, e.g. a constant ``eta`` beyond the stability limit ``2 / lambda_max``
-of eq. (21)), or below ``-DIVERGENCE_FACTOR max(|J0|, 1)`` (a cost unbounded
-below).
+Divergence, shared by every rule: a trial cost above ``DIVERGENCE_FACTOR
+|J0|``, or below ``-DIVERGENCE_FACTOR max(|J0|, 1)`` (a cost unbounded
+below); for a rule that does not react to a rising cost (:class:`ConstantStep`)
+also one above ``J_best + GROWTH_FACTOR max(|J0|, |J_best|)`` (a run away from
+its best, e.g. a constant ``eta`` beyond the stability limit
+``2 / lambda_max`` of eq. (21)). SuperSAB shrinks ``eta`` after every rise
+(eq. (38)), so its transients may exceed that and recover.
 """
 
 from __future__ import annotations
@@ -23,13 +25,16 @@ __all__ = ["StepRule", "SuperSAB", "ConstantStep", "step_rule", "initial_rate",
 #: a cost above this multiple of max(|J0|, tiny), or below minus this multiple of
 #: max(|J0|, 1), counts as divergence
 DIVERGENCE_FACTOR = 1e8
-#: a cost more than this multiple of max(|J0|, |J_best|) above the best counts as divergence
-#: (eq. (38)'s kept increases are transients of a few times J, not thousands)
+#: for a rule that keeps eta after a rise: a cost more than this multiple of
+#: max(|J0|, |J_best|) above the best counts as divergence
 GROWTH_FACTOR = 1e3
 
 
 class StepRule:
     """Base rule: holds ``eta`` and the divergence test shared by every rule."""
+
+    #: the growth test (GROWTH_FACTOR) applies: the rule does not shrink eta after a rise
+    growth_test = True
 
     def __init__(self):
         self.eta = float("nan")
@@ -44,7 +49,8 @@ class StepRule:
     def _diverged(self, J_new, J_best) -> bool:
         J0 = self.J0
         return (J_new > DIVERGENCE_FACTOR * max(abs(J0), 1e-300)
-                or J_new - J_best > GROWTH_FACTOR * max(abs(J0), abs(J_best), 1e-300)
+                or (self.growth_test
+                    and J_new - J_best > GROWTH_FACTOR * max(abs(J0), abs(J_best), 1e-300))
                 or J_new < -DIVERGENCE_FACTOR * max(abs(J0), 1.0))
 
     def judge(self, J_new, J, J_best=None) -> str:
@@ -59,8 +65,11 @@ class StepRule:
         if J_new < -DIVERGENCE_FACTOR * max(abs(self.J0), 1.0):
             return (f"J = {J_new:.3g} < -{DIVERGENCE_FACTOR:g} max(|J0|, 1): the cost is "
                     f"unbounded below")
+        if J_new > DIVERGENCE_FACTOR * max(abs(self.J0), 1e-300):
+            return f"J = {J_new:.3g} > {DIVERGENCE_FACTOR:g} |J0|: the cost grows without bound"
         return (f"J = {J_new:.3g} exceeds the best {J_best:.6g} by more than "
-                f"{GROWTH_FACTOR:g} max(|J0|, |J_best|) (or {DIVERGENCE_FACTOR:g} |J0|)")
+                f"{GROWTH_FACTOR:g} max(|J0|, |J_best|) with a constant eta: the cost grows "
+                f"without bound")
 
     def rejected(self):
         """Update ``eta`` after a rejected trial step."""
@@ -87,6 +96,7 @@ class SuperSAB(StepRule):
     written (can diverge for a large ``eta0``; a run to non-finite or
     ``1e8 |J0|`` costs then stops as diverged).
     """
+    growth_test = False             # eq. (38) shrinks eta after a rise: transients recover
 
     def __init__(self, d_plus=1.2, d_minus=0.5, d_minus2=0.25, on_increase="reject"):
         super().__init__()

@@ -78,5 +78,6 @@ def test_optimize_does_not_import_controls():
     import ast
     import pathlib
     src = pathlib.Path(bptt.__file__).with_name("optimize.py").read_text()
-    imported = {n.module for n in ast.walk(ast.parse(src)) if isinstance(n, ast.ImportFrom)}
-    assert "controls" not in imported and None not in imported
+    imported = {n.module or a.name for n in ast.walk(ast.parse(src))
+                if isinstance(n, ast.ImportFrom) for a in n.names}
+    assert "ilqr" in imported and "controls" not in imported and "bptt.controls" not in imported

@@ -125,6 +125,11 @@ def test_constant_step():
     assert r.judge(-5e7, 1.0) == "accept" and r.judge(-2e8, 1.0) == "diverge"
     assert r.judge(np.nan, 1.0) == "non_finite"
     assert "unbounded below" in r.describe(-2e8, 1.0)
+    # eq. (38) shrinks eta after a rise, so SuperSAB's kept transients may exceed the growth
+    # test and recover; only the absolute bounds apply
+    pap = S.SuperSAB(on_increase="paper").start(0.1, 1.0)
+    assert pap.judge(1e4, 1.0) == "accept" and pap.judge(2e8, 1.0) == "diverge"
+    assert pap.judge(-2e8, 1.0) == "diverge"
     with pytest.raises(ValueError, match="step"):
         S.step_rule("armijo")
 

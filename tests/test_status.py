@@ -141,6 +141,7 @@ def test_constant_step_beyond_the_stability_limit_is_diverged():
     u0 = np.zeros((50, 1))
     bad = bptt.minimize(d, u0, method="gd", step="constant", eta0=1.25 * limit, max_iter=40)
     assert bad.status == "diverged" and not bad.success and "exceeds the best" in bad.message
+    assert "grows without bound" in bad.message
     assert bad.cost == d.cost(u0)                    # the best iterate is the start
     good = bptt.minimize(d, u0, method="gd", step="constant", eta0=0.9 * limit, max_iter=40)
     assert good.status == "max_iter" and good.success and good.cost < 0.5 * d.cost(u0)
