@@ -14,7 +14,7 @@ import pytest
 from numba import njit
 
 import bptt
-from bptt.book import quadratic_hessian
+from bptt.study.book import quadratic_hessian
 from bptt.controls import coarse_to_fine
 from bptt.directions import DaiYuan, Momentum
 from bptt.ilqr import ddp, ilqr
