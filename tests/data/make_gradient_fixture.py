@@ -1,10 +1,13 @@
 """Record gradient_fixture.npz: gradients of the serial column-by-column adjoint.
 
 Recorded at commit 97c119f (the last serial sweep, before the Jacobians were
-evaluated in parallel over the time steps); tests/test_parallel.py checks
-that every later kernel gives bitwise these numbers for the finite-difference
+evaluated in parallel over the time steps), on one machine; tests/test_parallel.py
+checks that every later kernel gives these numbers for the finite-difference
 modes and for ``jacobian="analytic"`` without derivative callables of the
-running cost. Rerun only to record a deliberate change of those numbers:
+running cost, to the rounding of the machine it runs on (other CPUs round the
+function values differently, and a difference quotient amplifies that), and
+bitwise between thread counts. Rerun only to record a deliberate change of
+those numbers:
 
     python tests/data/make_gradient_fixture.py
 """
