@@ -45,10 +45,11 @@ def _assert_bitwise(a, b):
 # of the array, per Jacobian mode. The fixture was recorded on another CPU: the rounding of the
 # function values differs between CPUs and numeric back-ends, and a difference quotient
 # amplifies it by 1/h (forward h ~ eps^(1/2), central h ~ eps^(1/3)). Measured against the
-# fixture on an AMD EPYC (Zen 2) under the default, NUMBA_CPU_NAME=generic and
-# NPY_DISABLE_CPU_FEATURES=X86_V3 + OPENBLAS_CORETYPE=Sandybridge back-ends: forward
-# 1.7e-8, central and analytic 0 (bitwise). A step or column mixed up between threads or
-# chunks is an O(1) error.
+# fixture on an AMD EPYC (Zen 2) under the default, NUMBA_CPU_NAME=generic,
+# NPY_DISABLE_CPU_FEATURES=X86_V3 + OPENBLAS_CORETYPE=Sandybridge and glibc's libm without
+# its FMA variants (GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA): forward at most 1.7e-8,
+# central and analytic 0 (bitwise). A step or column mixed up between threads or chunks is
+# an O(1) error.
 FIXTURE_TOL = {"forward": 1e-6, "central": 1e-9, "analytic": 1e-12}
 
 
