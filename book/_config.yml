@@ -13,6 +13,7 @@ exclude_patterns:
   - _build
   - _widgets
   - _css
+  - _ext
   - "**.ipynb_checkpoints"
   - "**/__pycache__"
   - .venv
@@ -25,9 +26,12 @@ exclude_patterns:
 execute:
   execute_notebooks: force   # re-run every chapter on every build (cache mode misses changes in bptt/)
   timeout: 600               # seconds per cell (nbval: --nbval-cell-timeout=600): 3x the slowest cell measured (chapter 8 IPOPT study, ~200 s on a busy 2-core machine)
-  # chapters 1-3 and 5-7 (cells of seconds) set 180 s in their metadata (execution.timeout): in two of
-  # four full builds chapter 6 took 610 s (10 s alone) with its kernel idle and every output present;
-  # the message nbclient waited for was not found, and the shorter timeout bounds what it can cost
+  # chapters 1-3 and 5-7 (cells of seconds) set 180 s in their metadata (execution.timeout). nbclient
+  # waits for a cell's reply with one poll as long as this timeout; when pyzmq misses the socket's
+  # wake-up, that poll returns only at the timeout, with the reply that was waiting (two of four full
+  # builds: chapter 6 took 610 s, 10 s alone, kernel idle, every output present). The local extension
+  # kernel_wakeups (_ext/) cuts the wait into polls of 1 s: a missed wake-up costs at most 1 s, and
+  # each one is logged (build.sh prints the count)
   allow_errors: false        # stop a notebook at its first failing cell ...
   raise_on_error: true       # ... and make the whole build exit non-zero
   show_tb: true              # print the traceback of the failing cell
@@ -55,6 +59,8 @@ launch_buttons:
   thebe: false
 
 sphinx:
+  local_extensions:
+    kernel_wakeups: _ext     # book/_ext/kernel_wakeups.py, see execute: above
   config:
     # $$...$$ inside a sentence is display math (JB1 does not pass this key on from parse:).
     myst_dmath_double_inline: true

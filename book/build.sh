@@ -56,9 +56,15 @@ export NUMBA_CACHE_DIR=${NUMBA_CACHE_DIR:-$root/.numba_cache}
 # tests) the kernels would render no figure and the pages would have no plots.
 export MPLBACKEND=module://matplotlib_inline.backend_inline
 
+# Missed kernel-socket wake-ups, each bounded to 1 s by _ext/kernel_wakeups.py.
+export BPTT_WAKEUP_LOG=${BPTT_WAKEUP_LOG:-$book/_build/kernel_wakeups.log}
+mkdir -p "$(dirname "$BPTT_WAKEUP_LOG")"
+: > "$BPTT_WAKEUP_LOG"
+
 # 4. Build.  --all makes Sphinx re-read, and so re-execute (execute_notebooks:
 # force), every page, also those whose source did not change since the last
 # build, e.g. after a change in bptt/.  Kernels run with notebooks/ as cwd.
 SECONDS=0
 jupyter-book build --all "$book" "$@"
+echo "build.sh: $(wc -l < "$BPTT_WAKEUP_LOG") missed kernel wake-ups (listed in $BPTT_WAKEUP_LOG)"
 echo "build.sh: built in ${SECONDS} s; open $book/_build/html/index.html"
