@@ -116,23 +116,27 @@ def to_7dof(X10):
 FIXTURE = os.path.join(os.path.dirname(__file__), "data", "vehicle_rhs_fixture.npz")
 
 
-def test_rhs_bitwise_unchanged():
-    """rhs10/rhs7 reproduce, bit for bit, the values recorded from the model before
+# The fixture was recorded on another machine: libm's sin/cos/exp round differently between CPUs
+# and glibc versions (glibc without its FMA variants: 6 of 9720 entries differ here, by at most
+# 4.9e-15 relative). A change of the model is many orders of magnitude larger.
+RHS_RTOL = 1e-13
+
+
+def test_rhs_unchanged_to_rounding():
+    """rhs10/rhs7 reproduce, to rounding, the values recorded from the model before
     the Jacobians (tests/data/make_vehicle_rhs_fixture.py), so stored results stay
     comparable."""
     from bptt.vehicle import rhs7, rhs10
     d = np.load(FIXTURE)
     X7 = to_7dof(d["x10"])
     params = [case_params(c) for c in range(len(CASES))]
-    n_diff10 = n_diff7 = 0
     for i in range(d["t"].size):
         p = params[d["case"][i]]
-        f10 = rhs10(d["x10"][i], d["u"][i], d["t"][i], p)
-        f7 = rhs7(X7[i], d["u"][i], d["t"][i], p)
-        n_diff10 += int(np.sum(f10.view(np.int64) != d["f10"][i].view(np.int64)))
-        n_diff7 += int(np.sum(f7.view(np.int64) != d["f7"][i].view(np.int64)))
+        for f, ref in ((rhs10(d["x10"][i], d["u"][i], d["t"][i], p), d["f10"][i]),
+                       (rhs7(X7[i], d["u"][i], d["t"][i], p), d["f7"][i])):
+            np.testing.assert_allclose(f, ref, rtol=RHS_RTOL, atol=RHS_RTOL * np.abs(ref).max(),
+                                       err_msg=f"point {i}")
     assert d["t"].size == 18 * 6 * 3
-    assert (n_diff10, n_diff7) == (0, 0)
 
 
 # ------------------------------------------------------------------ exact Jacobians

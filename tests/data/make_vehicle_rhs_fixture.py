@@ -3,7 +3,7 @@
 The committed fixture was recorded from the model of commit 869ac58 (before the
 exact Jacobians).  Run once (``python tests/data/make_vehicle_rhs_fixture.py``) from the model the
 stored results were computed with; ``tests/test_vehicle_jacobian.py`` then checks
-that the right-hand sides stay bitwise identical.  The parameter arrays are not
+that the right-hand sides stay the same to rounding.  The parameter arrays are not
 stored: the test rebuilds them from (configuration, mu, tyre set, variant), so a
 change of the packing layout does not invalidate the fixture.
 """
