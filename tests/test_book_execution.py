@@ -16,7 +16,7 @@ from queue import Empty
 import pytest
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "book", "_ext"))
-kernel_wakeups = pytest.importorskip("kernel_wakeups")
+import kernel_wakeups  # noqa: E402
 
 
 class Clock:
