@@ -266,7 +266,8 @@ def ipopt_solver(name, N, shooting="multiple", hessian="exact", tol=1e-10, max_i
             return [0]
 
     rec = _Record()
-    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": tol,
+    # "sb": no IPOPT banner (print_level 0 silences the iterations, not the banner)
+    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": tol,
             "ipopt.max_iter": max_iter, "ipopt.hessian_approximation": hessian,
             "ipopt.linear_solver": "mumps", "iteration_callback": rec,
             "show_eval_warnings": False}
