@@ -42,7 +42,12 @@ def _path(ax, cases, ref=None, corridor=None):
     ax.set_ylabel("Y [m]")
     ax.set_title("path", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+
+
+def _legend(fig, ax):
+    """One legend for all panels, below them: on a panel it would cover the data."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9)
 
 
 def tracking_figure(cases, ref, steer="delta_f", title=""):
@@ -70,6 +75,7 @@ def tracking_figure(cases, ref, steer="delta_f", title=""):
     ax.set_ylabel(r"$Y - Y_R$ [m]")
     ax.set_title("lateral tracking error", fontsize=10)
     ax.grid(alpha=0.3)
+    _legend(fig, axs[0])
     if title:
         fig.suptitle(title)
     return fig
@@ -88,7 +94,7 @@ def roll_figure(cases, corridor, ref=None, steer="delta_f", title=""):
     _panel(axs[5], cases, "beta", _DEG, r"$\beta$ [deg]", "side slip angle")
     _panel(axs[6], cases, "U", 1.0, "U [m/s]", "longitudinal speed")
     _panel(axs[7], cases, "dT", 1.0, r"$\Delta T$ [N m]", "rear torque transfer")
-    axs[1].legend(fontsize=8)
+    _legend(fig, axs[0])
     if title:
         fig.suptitle(title)
     return fig
