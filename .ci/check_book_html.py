@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 BOOK = ROOT / "book"
 CLAIMS_PAGE = "notebooks/07_roll"
 CLAIMS_HEADER = ("claim", "verdict")   # first header cell, and a column the verdict is in
-VERDICTS = {"holds", "partly", "does not"}
+VERDICTS = {"holds", "partly", "does not", "not tested"}
 WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
 STATE_MIME = "application/vnd.jupyter.widget-state+json"
 # Widgets a reader would try to move (a tqdm progress bar is not one).
@@ -172,6 +172,10 @@ def package_claims():
         except ImportError:
             continue
         if callable(fn):
+            load = getattr(importlib.import_module(name.rsplit(".claims", 1)[0]), "load", None)
+            if load is not None:             # the trajectories too, as chapter 7 passes them
+                results, records = load(ROOT / "results")
+                return fn(results, records), f"{name}.{attr}"
             results = json.loads((ROOT / "results" / "results.json").read_text(encoding="utf-8"))
             return fn(results), f"{name}.{attr}"
     raise SystemExit("check_book_html: no judge_claims()/claims() in bptt.study.paper or bptt.paper")

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["metrics", "corridor_metrics", "convergence_summary", "claims", "verdict"]
+__all__ = ["metrics", "corridor_metrics", "convergence_summary", "claims", "verdict", "understeer_angle",
+           "road_error", "NOT_TESTED"]
 
 def metrics(rec: dict, ref: dict | None, t_split: float | None = None) -> dict:
     """The figures of the results file for one trajectory.
@@ -37,18 +38,19 @@ def metrics(rec: dict, ref: dict | None, t_split: float | None = None) -> dict:
     return m
 
 
-def corridor_metrics(rec, man, merge_gap=0.25):
+def corridor_metrics(rec, man, merge_gap=0.25, band=0.02):
     """Corridor use of a trajectory: worst violation and the contacts with the bounds.
 
-    A contact is a stretch within 2 % of the half-width from a bound; stretches on
-    the same bound separated by less than ``merge_gap`` seconds count as one
-    contact (``corridor_contacts``); ``corridor_contacts_raw`` counts them all.
+    A contact is a stretch within ``band`` (a fraction of the half-width of eq. (44))
+    from a bound, or beyond it; stretches on the same bound separated by less than
+    ``merge_gap`` seconds count as one contact (``corridor_contacts``);
+    ``corridor_contacts_raw`` counts them all.
     """
     t = rec["t"]
     Yr = man.Y_R(rec["X"])
     d = rec["Y"] - Yr
     viol = np.abs(d) - man.Y_offset
-    touch = viol > -0.02 * man.Y_offset
+    touch = viol > -band * man.Y_offset
     edges = np.flatnonzero(np.diff(np.concatenate([[0], touch.astype(int), [0]])))
     episodes = [(t[a], t[b - 1], np.sign(d[a])) for a, b in zip(edges[::2], edges[1::2])]
     merged = []
@@ -59,6 +61,7 @@ def corridor_metrics(rec, man, merge_gap=0.25):
             merged.append((start, end, side))
     return {"max_corridor_violation_m": float(viol.max()), "corridor_contacts": len(merged),
             "corridor_contacts_raw": len(episodes),
+            "contact_sides": [int(side) for _, _, side in merged],
             "contact_times_s": [[round(float(a), 3), round(float(b), 3)] for a, b, _ in merged],
             "final_Y_m": float(rec["Y"][-1]), "final_vy_ms": float(rec["vY"][-1])}
 
@@ -81,104 +84,277 @@ def verdict(ok, partly=False):
     return "holds" if ok else ("partly" if partly else "does not")
 
 
-def claims(results) -> list:
-    """The claims of Sec. V.C checked against the measured numbers: list of dicts
-    with ``id`` ("1", "2a", ...), ``claim``, ``measured``, ``verdict`` (holds /
-    partly / does not) and ``judged_on``.
+NOT_TESTED = "not tested"
 
-    Claims 1–5 are about optimal controls: they are judged on the converged runs
-    (``results["cases"]``). Claim 6 is about iterations: it is judged on the
-    budgeted runs of the paper's method (M iterations of Dai–Yuan + SuperSAB,
-    ``results["convergence"]``). Claim 7 is judged on test problems solved to
-    convergence."""
-    c = results["cases"]
-    f1, f2, f3, f4, f5 = (c[k] for k in ("fig1", "fig2", "fig3", "fig4", "fig5"))
-    f6, f7, p06, p1 = c["fig6"], c["fig7"], c["passive_mu06"], c["passive_mu1"]
+#: where each kind of threshold comes from (printed with every claim)
+BOOK = "the book's reading of the paper's words, fixed when the claims table was written"
+AFTER = "chosen after looking at the stored runs"
+
+
+def understeer_angle(rec, t0, wheelbase, half=0.25):
+    """Mean of sign(a_y) (delta_f - L r / U) in degrees over ``t0 +- half`` seconds.
+
+    A neutral-steer car (equal axle characteristics, understeer gradient 0) turns at
+    r = U delta_f / L in a steady turn, so this angle is 0 for it; an understeering car
+    needs more steer for the same yaw rate (a positive angle)."""
+    t = np.asarray(rec["t"])
+    w = np.abs(t - t0) <= half
+    ua = np.asarray(rec["delta_f"])[:t.size] - wheelbase * np.asarray(rec["r"]) / np.asarray(rec["U"])
+    return float(np.degrees(np.mean(np.sign(np.asarray(rec["ay"])[w]) * ua[w])))
+
+
+def road_error(rec, man):
+    """RMS and peak of Y - Y_R(X): the lateral distance to the road curve at the car's own X
+    (eq. (42) read as a road), against the error in time Y - Y_R(X_R(t)) that cost (40) weighs."""
+    e = np.asarray(rec["Y"]) - man.Y_R(np.asarray(rec["X"]))
+    return float(np.sqrt(np.mean(e ** 2))), float(np.max(np.abs(e)))
+
+
+def _chains(results):
+    return {"converged": results["cases"], "budget": results["budget"]}
+
+
+def claims(results, records=None) -> list:
+    """The claims of Sec. V.C, each judged on both stored chains.
+
+    Every row: ``id``, ``claim`` (short), ``quote`` (the paper's words, from its text),
+    ``test`` (the operational test), ``threshold`` and its ``origin``, ``measured``,
+    ``margin`` (how far the deciding number is from its threshold; positive = passes),
+    ``verdict`` (on the chain the statement is about, ``judged_on``) and
+    ``verdict_other`` (the other chain, ``other_on``; "–" where there is none).
+
+    Claims 1–5 are about optimal controls: the verdict is the converged chain's, the
+    budgeted chain's (M iterations from u = 0, the paper's budget) is ``verdict_other``.
+    Claim 6 is about iteration counts at the paper's budget; claim 7 is judged on test
+    problems solved to convergence; claims 8–11 are stated in the paper but not tested
+    by the stored runs (verdict "not tested", with what would test them).
+
+    ``records`` (the trajectories of ``load``) add the tests that need trajectories: the
+    error against the road curve (claim 1), the contact count over a range of thresholds
+    (claim 3), and the understeer against a neutral-steer reference and the side of the
+    contact (claim 4). Without them those parts are left out and the verdicts rest on the
+    stored figures of merit alone, so pass them whenever they are at hand."""
+    ch = _chains(results)
+    M = results["setting"]["iterations"]
+    tf = results["setting"]["tf"]
+    have_rec = records is not None
+    if have_rec:
+        from ..vehicle import VehicleParams
+        from .manoeuvres import DoubleLaneChange
+        manoeuvre = DoubleLaneChange(**results["setting"]["manoeuvre"])     # the stored runs' eqs. (41)-(45)
+        wheelbase = VehicleParams().wheelbase
     rows = []
 
-    M = results["setting"]["iterations"]
-    on = {"6": f"budgeted runs (M = {M})", "7": "LQ and parallel reactions, converged"}
+    def add(cid, claim, quote, test, threshold, origin, judge, on="converged runs"):
+        """judge(chain dict, chain name) -> (verdict, measured, margin)"""
+        v, meas, marg = judge(ch["converged"], "converged")
+        vb, measb, _ = judge(ch["budget"], "budget")
+        rows.append({"id": cid, "claim": claim, "quote": quote, "test": test, "threshold": threshold,
+                     "origin": origin, "measured": meas, "margin": marg, "verdict": v,
+                     "verdict_other": vb, "measured_other": measb, "judged_on": on,
+                     "other_on": f"budgeted runs (M = {M})"})
 
-    def add(cid, claim, measured, verdict):
-        rows.append({"id": cid, "claim": claim, "measured": measured, "verdict": verdict,
-                     "judged_on": on.get(cid, "converged runs")})
+    def rec(name, chain):
+        return records[name if chain == "converged" else f"budget_{name}"] if have_rec else None
 
-    ok_track = f1["rms_ey_m"] < 0.25
-    ok_ay = 0.85 <= f1["peak_ay_g"] <= 1.1
-    add("1", "1. Fig. 1 (ideal driver, mu = 1): accurate tracking, |a_y| saturates at about 1 g",
-        f"RMS lateral error {f1['rms_ey_m']:.3f} m (peak {f1['peak_ey_m']:.2f} m); "
-        f"peak |a_y| {f1['peak_ay_g']:.2f} g", verdict(ok_track and ok_ay, ok_track or ok_ay))
-    ok = f3["rms_ey_m"] < 0.5 * p06["rms_ey_m"]
-    add("2a", "2a. ARS (Fig. 3, mu = 0.6): quite accurate tracking despite the wet road",
-        f"RMS error {f3['rms_ey_m']:.3f} m vs {p06['rms_ey_m']:.3f} m with no control",
-        verdict(ok, f3["rms_ey_m"] < p06["rms_ey_m"]))
-    worse = f4["rms_ey_m"] > f3["rms_ey_m"]
-    beta_ratio = f4["peak_beta_deg"] / f3["peak_beta_deg"]
-    add("2b", "2b. TVD (Fig. 4): tracking somewhat worse than ARS; peak beta about 20 % higher",
-        f"RMS error {f4['rms_ey_m']:.3f} m (ARS {f3['rms_ey_m']:.3f} m); peak beta "
-        f"{f4['peak_beta_deg']:.2f} deg vs {f3['peak_beta_deg']:.2f} deg (x{beta_ratio:.2f})",
-        verdict(worse and 1.1 <= beta_ratio <= 1.35, worse or beta_ratio > 1.0))
-    comparable = f2["rms_ey_m"] <= 1.3 * f3["rms_ey_m"]
-    less_dr = f2["int_dr2_deg2s"] < f3["int_dr2_deg2s"]
-    less_dT = f2["int_dT2_kNm2s"] < f4["int_dT2_kNm2s"]
-    add("2c", "2c. ARS+TVD (Fig. 2): tracking comparable to ARS, less control effort than either "
-        "actuator alone",
-        f"RMS error {f2['rms_ey_m']:.3f} m (ARS {f3['rms_ey_m']:.3f} m); int dr^2 "
-        f"{f2['int_dr2_deg2s']:.2f} vs {f3['int_dr2_deg2s']:.2f} deg^2 s (ARS); int dT^2 "
-        f"{f2['int_dT2_kNm2s']:.3f} vs {f4['int_dT2_kNm2s']:.3f} kN^2m^2 s (TVD)",
-        verdict(comparable and less_dr and less_dT, comparable and (less_dr or less_dT)))
-    first_like = 0.7 <= f5["rms_ey_first_m"] / max(p06["rms_ey_first_m"], 1e-12) <= 1.3
-    second_better = f5["rms_ey_second_m"] < 0.8 * p06["rms_ey_second_m"]
-    add("2d", "2d. ALSD (Fig. 5): cannot correct the understeer of the first part (error like the "
-        "passive car); stabilises the second part",
-        f"RMS error first part {f5['rms_ey_first_m']:.3f} m vs passive "
-        f"{p06['rms_ey_first_m']:.3f} m; second part {f5['rms_ey_second_m']:.3f} m vs "
-        f"{p06['rms_ey_second_m']:.3f} m",
-        verdict(first_like and second_better, first_like or second_better))
-    touches = f6["corridor_contacts"]
-    red = f6["peak_ay_g"] < 0.85 * f1["peak_ay_g"] and f6["peak_roll_deg"] < 0.85 * f1["peak_roll_deg"]
-    worse6 = f6["rms_ey_m"] > f1["rms_ey_m"]
-    add("3", "3. Fig. 6 (roll minimisation, driver): touches the corridor at three points; large "
-        "reduction of a_y and roll; worse tracking",
-        f"{touches} contacts ({f6.get('corridor_contacts_raw', touches)} before merging "
-        f"same-bound stretches < 0.25 s apart; max violation "
-        f"{f6['max_corridor_violation_m']:.3f} m); peak "
-        f"a_y {f6['peak_ay_g']:.2f} g vs {f1['peak_ay_g']:.2f} g, roll "
-        f"{f6['peak_roll_deg']:.2f} vs {f1['peak_roll_deg']:.2f} deg; RMS error "
-        f"{f6['rms_ey_m']:.2f} m vs {f1['rms_ey_m']:.2f} m",
-        verdict(touches == 3 and red and worse6, red and worse6))
-    fell = (f7["peak_roll_deg"] < p1["peak_roll_deg"] and f7["peak_ay_g"] < p1["peak_ay_g"])
-    add("4", "4. Fig. 7 (roll minimisation, TVD): understeer near the a_y peak, touches the inner "
+    # 1. Fig. 1
+    def j1(c, chain):
+        f1 = c["fig1"]
+        ok_track, ok_ay = f1["rms_ey_m"] < 0.25, 0.85 <= f1["peak_ay_g"] <= 1.1
+        meas = (f"RMS Y − Y_R(X_R(t)) {f1['rms_ey_m']:.3f} m (peak {f1['peak_ey_m']:.2f} m); "
+                f"peak |a_y| {f1['peak_ay_g']:.2f} g")
+        if have_rec:
+            rr, rp = road_error(rec("fig1", chain), manoeuvre)
+            meas += f"; against the road curve Y − Y_R(X): RMS {rr:.3f} m, peak {rp:.2f} m"
+        marg = f"{0.25 - f1['rms_ey_m']:+.3f} m; {min(f1['peak_ay_g'] - 0.85, 1.1 - f1['peak_ay_g']):+.2f} g"
+        return verdict(ok_track and ok_ay, ok_track or ok_ay), meas, marg
+    add("1", "1. Fig. 1 (ideal driver, μ = 1): accurate tracking, |a_y| saturates at about 1 g",
+        "the “ideal” driver can provide accurate tracking of the reference trajectory, where the absolute "
+        "value of lateral acceleration saturates to its maximum value a_y ≈ 1 g",
+        "RMS lateral error in time (the error cost (40) weighs) below 0.25 m, and peak |a_y| in "
+        "[0.85, 1.1] g; the error against the road curve is reported, not judged",
+        "0.25 m; 0.85–1.1 g",
+        f"0.25 m: {BOOK}; 0.85 g: this car's steady-state limit on μ = 1 (chapter 5), 1.1 g: the paper's "
+        "1 g + 10 %", j1)
+
+    # 2a. ARS
+    def j2a(c, chain):
+        f3, p = c["fig3"], c["passive_mu06"]
+        rel_ok, abs_ok = f3["rms_ey_m"] < 0.5 * p["rms_ey_m"], f3["rms_ey_m"] < 0.25
+        meas = f"RMS error {f3['rms_ey_m']:.3f} m vs {p['rms_ey_m']:.3f} m with no control"
+        marg = f"{0.25 - f3['rms_ey_m']:+.3f} m; ratio to passive {f3['rms_ey_m'] / p['rms_ey_m']:.2f} (limit 0.5)"
+        return verdict(rel_ok and abs_ok, rel_ok or abs_ok), meas, marg
+    add("2a", "2a. ARS (Fig. 3, μ = 0.6): quite accurate tracking despite the wet road",
+        "The ARS intervention provides quite accurate trajectory tracking despite the worsen road condition",
+        "RMS lateral error below the 0.25 m of claim 1 (“accurate”) and below half the passive car's",
+        "0.25 m; 0.5 × passive", BOOK, j2a)
+
+    # 2b. TVD
+    def j2b(c, chain):
+        f3, f4 = c["fig3"], c["fig4"]
+        worse = f4["rms_ey_m"] > f3["rms_ey_m"]
+        br = f4["peak_beta_deg"] / f3["peak_beta_deg"]
+        meas = (f"RMS error {f4['rms_ey_m']:.3f} m (ARS {f3['rms_ey_m']:.3f} m); peak β "
+                f"{f4['peak_beta_deg']:.2f}° vs {f3['peak_beta_deg']:.2f}° (×{br:.2f})")
+        marg = f"{f4['rms_ey_m'] - f3['rms_ey_m']:+.3f} m; β ratio {br:.2f} against [1.10, 1.35]"
+        return verdict(worse and 1.1 <= br <= 1.35, worse or br > 1.0), meas, marg
+    add("2b", "2b. TVD (Fig. 4): tracking somewhat worse than ARS; peak β about 20 % higher",
+        "The tracking accuracy is somewhat worse for TVD control (Fig. 4), and the peak of side slip angle "
+        "β = atan(V/U) is increased by about 20%",
+        "RMS error above ARS's, and peak β of TVD / ARS in [1.10, 1.35]", "[1.10, 1.35]", BOOK, j2b)
+
+    # 2c. ARS + TVD
+    def j2c(c, chain):
+        f2, f3, f4 = c["fig2"], c["fig3"], c["fig4"]
+        comparable = f2["rms_ey_m"] <= 1.3 * f3["rms_ey_m"]
+        less_dr, less_dT = f2["int_dr2_deg2s"] < f3["int_dr2_deg2s"], f2["int_dT2_kNm2s"] < f4["int_dT2_kNm2s"]
+        meas = (f"RMS error {f2['rms_ey_m']:.3f} m (ARS {f3['rms_ey_m']:.3f} m); ∫δ_r² {f2['int_dr2_deg2s']:.2f} "
+                f"vs {f3['int_dr2_deg2s']:.2f} deg² s (ARS); ∫ΔT² {f2['int_dT2_kNm2s']:.3f} vs "
+                f"{f4['int_dT2_kNm2s']:.3f} kN² m² s (TVD)")
+        marg = (f"error ratio {f2['rms_ey_m'] / f3['rms_ey_m']:.2f} (limit 1.3); effort ratios "
+                f"{f2['int_dr2_deg2s'] / f3['int_dr2_deg2s']:.2f}, {f2['int_dT2_kNm2s'] / f4['int_dT2_kNm2s']:.2f} (limit 1)")
+        return verdict(comparable and less_dr and less_dT, comparable and (less_dr or less_dT)), meas, marg
+    add("2c", "2c. ARS + TVD (Fig. 2): tracking comparable to ARS, less control effort than either alone",
+        "The combined ARS and TVD control (Fig. 2) gives comparable tracking accuracy as in the case of "
+        "individual ARS control. However, the control effort is reduced",
+        "RMS error at most 1.3 × ARS's; ∫δ_r² below ARS's and ∫ΔT² below TVD's", "1.3; 1", BOOK, j2c)
+
+    # 2d. ALSD
+    def j2d(c, chain):
+        f5, p = c["fig5"], c["passive_mu06"]
+        r1 = f5["rms_ey_first_m"] / max(p["rms_ey_first_m"], 1e-12)
+        r2 = f5["rms_ey_second_m"] / max(p["rms_ey_second_m"], 1e-12)
+        first_like, second_better = 0.7 <= r1 <= 1.3, r2 < 0.8
+        bands = {b: 1 - b <= r1 <= 1 + b for b in (0.2, 0.3, 0.5)}
+        meas = (f"RMS error first part {f5['rms_ey_first_m']:.3f} m vs passive {p['rms_ey_first_m']:.3f} m "
+                f"(×{r1:.2f}); second part {f5['rms_ey_second_m']:.3f} m vs {p['rms_ey_second_m']:.3f} m (×{r2:.2f}); "
+                "first part 'similar' with a band of " +
+                ", ".join(f"±{100 * b:.0f} %: {'yes' if v else 'no'}" for b, v in bands.items()))
+        marg = f"first {0.3 - abs(r1 - 1):+.2f} (band ±0.3); second {0.8 - r2:+.2f} (limit 0.8)"
+        return verdict(first_like and second_better, first_like or second_better), meas, marg
+    add("2d", "2d. ALSD (Fig. 5): cannot correct the understeer of the first part (error like the passive "
+        "car's); stabilises the second part",
+        "The ALSD cannot compensate for the understeer behavior in the first part of maneuver, and the "
+        "corresponding tracking error is similar as in the case of passive vehicle … the ALSD effectively "
+        "stabilizes the vehicle in the second part of maneuver",
+        "first-part RMS error within ±30 % of the passive car's (reported also for ±20 % and ±50 %); "
+        "second-part error below 0.8 × the passive car's", "±30 %; 0.8", BOOK, j2d)
+
+    # 3. Fig. 6
+    def j3(c, chain):
+        f6, f7, p = c["fig6"], c["fig7"], c["passive_mu1"]
+        touches = f6["corridor_contacts"]
+        red = f6["peak_ay_g"] < 0.85 * p["peak_ay_g"] and f6["peak_roll_deg"] < 0.85 * p["peak_roll_deg"]
+        worse = f6["rms_ey_m"] > f7["rms_ey_m"]
+        meas = (f"{touches} contacts ({f6.get('corridor_contacts_raw', touches)} before merging); peak a_y "
+                f"{f6['peak_ay_g']:.2f} g, roll {f6['peak_roll_deg']:.2f}° (passive {p['peak_ay_g']:.2f} g, "
+                f"{p['peak_roll_deg']:.2f}°); RMS error {f6['rms_ey_m']:.2f} m vs {f7['rms_ey_m']:.2f} m (Fig. 7)")
+        if have_rec:
+            counts = {(b, g): corridor_metrics(rec("fig6", chain), manoeuvre, merge_gap=g, band=b)["corridor_contacts"]
+                      for b in (0.01, 0.02, 0.05) for g in (0.0, 0.25, 0.5)}
+            n3 = sum(v == 3 for v in counts.values())
+            meas += (f"; over bands 1/2/5 % × merge gaps 0/0.25/0.5 s the count is "
+                     f"{min(counts.values())}–{max(counts.values())}, three in {n3} of {len(counts)}")
+        marg = (f"{touches - 3:+d} contacts; a_y ratio {f6['peak_ay_g'] / p['peak_ay_g']:.2f}, roll ratio "
+                f"{f6['peak_roll_deg'] / p['peak_roll_deg']:.2f} (limit 0.85)")
+        return verdict(touches == 3 and red and worse, red and worse), meas, marg
+    add("3", "3. Fig. 6 (roll minimisation, driver): touches the bounds in three points; large reduction of "
+        "a_y and roll; tracking worse still than Fig. 7's",
+        "The “ideal” driver “cuts” the road even more, so that the vehicle touches the trajectory bounds in "
+        "three points (Fig. 6). This results in a substantial reduction of lateral acceleration and roll "
+        "angle (Fig. 8). However, the trajectory tracking performance is further deteriorated",
+        "three contacts (within 2 % of the half-width of a bound, same-bound stretches < 0.25 s apart merged); "
+        "peak a_y and roll below 0.85 × the passive car's; RMS error above Fig. 7's",
+        "3 contacts; 0.85",
+        f"count rule and the 1.25 m half-width: {AFTER} (the width by trial against this count, the merge "
+        f"gap when the raw count rose); 0.85: {BOOK}", j3)
+
+    # 4. Fig. 7
+    def j4(c, chain):
+        f7, p = c["fig7"], c["passive_mu1"]
+        fell = f7["peak_roll_deg"] < p["peak_roll_deg"] and f7["peak_ay_g"] < p["peak_ay_g"]
+        worse = f7["rms_ey_m"] > p["rms_ey_m"]
+        inner = [(a, b) for a, b in f7["contact_times_s"] if b < tf - 1e-6]    # not the end of the run
+        meas = (f"peak roll {f7['peak_roll_deg']:.2f}° vs {p['peak_roll_deg']:.2f}° passive, peak a_y "
+                f"{f7['peak_ay_g']:.2f} vs {p['peak_ay_g']:.2f} g; {len(inner)} contact(s) before the end "
+                f"({len(f7['contact_times_s'])} in all); RMS error {f7['rms_ey_m']:.2f} vs {p['rms_ey_m']:.2f} m")
+        marg = f"roll {p['peak_roll_deg'] - f7['peak_roll_deg']:+.2f}°, a_y {p['peak_ay_g'] - f7['peak_ay_g']:+.2f} g"
+        parts = [fell, worse, bool(inner)]
+        if have_rec:
+            r7, r1 = rec("fig7", chain), rec("passive_mu1", chain)
+            t1, ay1 = np.asarray(r1["t"]), np.abs(np.asarray(r1["ay"]))
+            t_max = float(t1[np.argmax(ay1)])                               # this car's a_y peak
+            first = (t1 >= 1.0) & (t1 <= 3.0)                                # the paper's instant, t = 2 s
+            t_pk = float(t1[first][np.argmax(ay1[first])])
+            us7, us1 = understeer_angle(r7, t_pk, wheelbase), understeer_angle(r1, t_pk, wheelbase)
+            r_fell = np.abs(r7["r"]).max() < np.abs(r1["r"]).max()
+            ay_sign = np.sign(np.interp(t_pk, r1["t"], r1["ay"]))
+            sides = f7.get("contact_sides", [0] * len(f7["contact_times_s"]))
+            near = [s for (a, b), s in zip(f7["contact_times_s"], sides)
+                    if b < tf - 1e-6 and a - 0.75 <= t_pk <= b + 0.75]
+            inner_side = any(s == ay_sign for s in near)          # inside of the turn at the a_y peak
+            meas += (f"; the passive car's a_y peaks at t = {t_max:.2f} s, in the first lane change at "
+                     f"t = {t_pk:.2f} s; understeer angle δ_f − Lr/U there: "
+                     f"{us7:+.2f}° with TVD, {us1:+.2f}° passive (neutral steer: 0); peak |r| "
+                     f"{np.degrees(np.abs(r7['r']).max()):.1f} vs {np.degrees(np.abs(r1['r']).max()):.1f} deg/s; "
+                     f"a contact on the inner bound within 0.75 s of that instant: {'yes' if inner_side else 'no'}")
+            marg += f"; understeer {us7 - us1:+.2f}°"
+            parts += [us7 > us1, r_fell, inner_side]
+        ok = all(parts)
+        return verdict(ok, fell), meas, marg
+    add("4", "4. Fig. 7 (roll minimisation, TVD): understeer near the a_y peak (t ≈ 2 s), touches the inner "
         "bound; r, a_y and roll fall against the passive car; worse tracking",
-        f"peak roll {f7['peak_roll_deg']:.2f} vs {p1['peak_roll_deg']:.2f} deg passive; peak a_y "
-        f"{f7['peak_ay_g']:.2f} vs {p1['peak_ay_g']:.2f} g; {f7['corridor_contacts']} contact(s) "
-        f"with the corridor; RMS error {f7['rms_ey_m']:.2f} vs {p1['rms_ey_m']:.2f} m passive",
-        verdict(fell and f7["corridor_contacts"] >= 1 and f7["rms_ey_m"] > p1["rms_ey_m"], fell))
-    order = p1["peak_roll_deg"] > f7["peak_roll_deg"] > f6["peak_roll_deg"]
-    add("5", "5. Fig. 8: roll, a_y, r of passive car, TVD and ideal driver side by side (roll "
-        "falls from passive to TVD to the roll-minimising driver)",
-        f"peak roll {p1['peak_roll_deg']:.2f} / {f7['peak_roll_deg']:.2f} / "
-        f"{f6['peak_roll_deg']:.2f} deg", verdict(order, f7["peak_roll_deg"] < p1["peak_roll_deg"]))
+        "the TVD generates understeer around the instant of maximum lateral acceleration (t=2s; Fig. 7) and "
+        "forces the vehicle to touch the inner trajectory bound. This results in reduction of the yaw rate r, "
+        "the lateral acceleration a_y, and finally the roll angle φ when compared to the passive vehicle",
+        "against the passive car: peak roll, a_y and r lower, RMS error higher; understeer angle δ_f − Lr/U "
+        "(0 for neutral steer) larger with the TVD over ±0.25 s around the passive car's a_y peak in the first "
+        "lane change (1–3 s, the paper's t = 2 s), and a contact with the bound on the inside of the turn "
+        "within 0.75 s of it (contacts at the end of the run do not count)",
+        "±0.25 s; 1–3 s; 0.75 s", BOOK, j4)
+
+    # 5. Fig. 8
+    def j5(c, chain):
+        p, f7, f6 = c["passive_mu1"], c["fig7"], c["fig6"]
+        order = p["peak_roll_deg"] > f7["peak_roll_deg"] > f6["peak_roll_deg"]
+        meas = f"peak roll {p['peak_roll_deg']:.2f} / {f7['peak_roll_deg']:.2f} / {f6['peak_roll_deg']:.2f}°"
+        marg = f"{min(p['peak_roll_deg'] - f7['peak_roll_deg'], f7['peak_roll_deg'] - f6['peak_roll_deg']):+.2f}°"
+        return verdict(order, f7["peak_roll_deg"] < p["peak_roll_deg"]), meas, marg
+    add("5", "5. Fig. 8: roll falls from the passive car to the TVD to the roll-minimising driver",
+        "The comparative results from Figs. 6 and 7, including passive vehicle response, are shown in Fig. 8",
+        "peak roll: passive > TVD (Fig. 7) > ideal driver (Fig. 6)", "strict order", BOOK, j5)
+
+    # 6. iteration counts (the budgeted runs only)
     cv = results["convergence"]
     gd, fig1, oth = cv["gd_constant"], cv["dy_fig1"], cv["dy_beta_other"]
     gd_hit = gd["iterations_to_dy400"]
     dy_hit = fig1["iterations_to_dy400"] or M
     ratio = (gd_hit / dy_hit) if gd_hit else None
-    txt = (f"target: DY's cost after M = {M} (beta_max = {fig1['beta_max']}), "
-           f"J = {cv['target_cost_dy_at_M']:.4g}; GD (constant eta = {gd['eta']:.3g}) "
-           + (f"reached it in {gd_hit} iterations (x{ratio:.1f})" if gd_hit else
+    txt = (f"target: DY's cost after M = {M} (β_max = {fig1['beta_max']}), J = {cv['target_cost_dy_at_M']:.4g}; "
+           f"GD (constant η = {gd['eta']:.3g}) "
+           + (f"reached it in {gd_hit} iterations (×{ratio:.1f})" if gd_hit else
               f"did not reach it in {gd['n_iter']} iterations (final J {gd['final_cost']:.4g})")
-           + f"; DY with beta_max = {oth['beta_max']}: final J {oth['final_cost']:.4g} after M")
+           + f"; DY with β_max = {oth['beta_max']}: final J {oth['final_cost']:.4g} after M")
     many = (gd_hit is None and gd["n_iter"] >= 10 * dy_hit) or (ratio is not None and ratio >= 8)
-    b_lo, b_hi = sorted([(fig1["beta_max"], cv["target_cost_dy_at_M"]),
-                         (oth["beta_max"], oth["final_cost"])])
+    b_lo, b_hi = sorted([(fig1["beta_max"], cv["target_cost_dy_at_M"]), (oth["beta_max"], oth["final_cost"])])
     faster_big_beta = b_hi[1] < b_lo[1]
-    add("6", "6. Dai-Yuan CG needs about 10x fewer iterations than the plain gradient; beta_max "
-        "around 1.2 speeds convergence", txt,
-        verdict(many and faster_big_beta, many or (ratio is not None and ratio >= 3)))
+    v6 = verdict(many and faster_big_beta, many or (ratio is not None and ratio >= 3))
+    rows.append({"id": "6", "claim": "6. Dai–Yuan CG needs about 10× fewer iterations than the plain gradient; "
+                 "β_max around 1.2 speeds convergence",
+                 "quote": "The number of iterations of the Dai-Yuan conjugate gradient algorithm is M=400, while the "
+                 "standard gradient algorithm (with η = const.) required M = 4000 iterations for the same level of "
+                 "accuracy",
+                 "test": "plain gradient (best constant rate) needs ≥ 8× DY's iterations to DY's cost at M, or does "
+                 "not reach it in 10 M; the larger cap ends lower after M",
+                 "threshold": "×8", "origin": BOOK, "measured": txt,
+                 "margin": (f"×{ratio:.1f} against ×8" if ratio else f"not reached in {gd['n_iter']} (≥ {10 * dy_hit})"),
+                 "verdict": v6, "verdict_other": "–", "measured_other": "", "judged_on": f"budgeted runs (M = {M})",
+                 "other_on": "–"})
+
+    # 7. Adams order on test problems
     ao = results["adams_order"]
 
-    def falls(a):     # errors fall with the order, over the orders with a bounded optimum
+    def falls(a):
         e = [a["error"][k] for k in sorted(a["error"], key=int)]
         return all(b < a_ for a_, b in zip(e, e[1:]))
 
@@ -186,19 +362,46 @@ def claims(results) -> list:
         parts = []
         for key, name in (("lq", "LQ"), ("parallel_reactions", "parallel reactions")):
             a = res[key]
-            parts.append(f"{name} at tau = {a['tau']:.3g}: " + ", ".join(
-                f"k={k}: {e:.2e}" for k, e in sorted(a["error"].items(), key=lambda kv: int(kv[0])))
-                + (f", unbounded for k = {', '.join(map(str, sorted(a['unbounded'])))}"
-                   if a["unbounded"] else ""))
+            parts.append(f"{name} at τ = {a['tau']:.3g}: " + ", ".join(
+                f"k={k}: {e:.1e}" for k, e in sorted(a["error"].items(), key=lambda kv: int(kv[0])))
+                + (f"; unbounded for k = {', '.join(map(str, sorted(a['unbounded'])))}" if a["unbounded"] else ""))
         return "; ".join(parts)
 
     paper = ao["adams"]
-    txt = "cost state by eq. (15) (paper): " + summary(paper)
+    txt = "paper's cost rule: " + summary(paper)
     if "gregory" in ao:
-        txt += ("; non-negative cost weights (bptt.adams.cost_weights, beyond the paper): "
-                + summary(ao["gregory"]))
+        txt += " — non-negative cost weights: " + summary(ao["gregory"])
     whole = any(not r["lq"]["unbounded"] and not r["parallel_reactions"]["unbounded"]
                 and falls(r["lq"]) and falls(r["parallel_reactions"]) for r in ao.values())
-    add("7", "7. Higher-order Adams methods give more accurate optima at the same step", txt,
-        verdict(whole, falls(paper["lq"]) or falls(paper["parallel_reactions"])))
+    rows.append({"id": "7", "claim": "7. Higher-order Adams methods give more accurate optima at the same step",
+                 "quote": "The optimization accuracy can generally be improved by using higher-order Adams numerical "
+                 "integration schemes instead of the basic Euler method",
+                 "test": "the error of the discrete optimum falls with k = 1…6 on both test problems, every order bounded",
+                 "threshold": "monotone", "origin": BOOK, "measured": txt,
+                 "margin": f"orders with a bounded optimum (paper's rule): LQ {len(paper['lq']['error'])}, reactions "
+                 f"{len(paper['parallel_reactions']['error'])} of 6",
+                 "verdict": verdict(whole, falls(paper["lq"]) or falls(paper["parallel_reactions"])),
+                 "verdict_other": "–", "measured_other": "", "judged_on": "LQ and parallel reactions, converged",
+                 "other_on": "–"})
+
+    # 8-11: stated in the paper, not tested by the stored runs
+    for cid, claim, quote, need in (
+            ("8", "8. Higher Adams orders gave no notable improvement on the vehicle",
+             "the simple first-order Adams method is used, because the higher-order Adams methods have not given "
+             "notable improvements for the particular example",
+             "vehicle runs with k ≥ 2; chapter 5 finds the car's wheel-spin eigenvalues outside the stability "
+             "intervals of k ≥ 2 at τ = 3 ms, so such runs would need a smaller step"),
+            ("9", "9. Qualitatively similar results at lower μ",
+             "Qualitatively similar results to those in Figs. 2-5 have been obtained for lower μ values, as well",
+             "runs of Figs. 2–5 at μ < 0.6 (chapter 6's widget does 25 iterations at any μ, not an optimum)"),
+            ("10", "10. The 7-DOF model makes the run about four times faster",
+             "it can be reduced by four times if the simplified 7 DOF vehicle dynamics model [5] is used",
+             "a timed optimisation with bptt.vehicle.model7 against model10 (a benchmark, not a stored run)"),
+            ("11", "11. Dai–Yuan is the fastest CG formula on the vehicle",
+             "A comparison of these methods on the vehicle dynamics control example [25] have pointed that the "
+             "following Dai-Yuan approach gives the fastest convergence",
+             "vehicle runs with the other CG formulas; chapter 4 compares them on LQ and parallel reactions only")):
+        rows.append({"id": cid, "claim": claim, "quote": quote, "test": f"would need: {need}", "threshold": "–",
+                     "origin": "–", "measured": "no stored run", "margin": "–", "verdict": NOT_TESTED,
+                     "verdict_other": "–", "measured_other": "", "judged_on": "–", "other_on": "–"})
     return rows
