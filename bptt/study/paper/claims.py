@@ -358,19 +358,21 @@ def claims(results, records=None) -> list:
         e = [a["error"][k] for k in sorted(a["error"], key=int)]
         return all(b < a_ for a_, b in zip(e, e[1:]))
 
-    def summary(res):
+    def summary(res):       # short: the errors themselves are the table of chapter 7, Sec. 7.6
         parts = []
-        for key, name in (("lq", "LQ"), ("parallel_reactions", "parallel reactions")):
+        for key, name in (("lq", "LQ"), ("parallel_reactions", "reactions")):
             a = res[key]
-            parts.append(f"{name} at τ = {a['tau']:.3g}: " + ", ".join(
-                f"k={k}: {e:.1e}" for k, e in sorted(a["error"].items(), key=lambda kv: int(kv[0])))
-                + (f"; unbounded for k = {', '.join(map(str, sorted(a['unbounded'])))}" if a["unbounded"] else ""))
+            ks = sorted(a["error"], key=int)
+            e = [a["error"][k] for k in ks]
+            parts.append(f"{name}: error {e[0]:.1e} (k = {ks[0]}) → {e[-1]:.1e} (k = {ks[-1]}), "
+                         + ("falling" if falls(a) else "not monotone")
+                         + (f", unbounded for k = {', '.join(map(str, sorted(a['unbounded'])))}" if a["unbounded"] else ""))
         return "; ".join(parts)
 
     paper = ao["adams"]
     txt = "paper's cost rule: " + summary(paper)
     if "gregory" in ao:
-        txt += " — non-negative cost weights: " + summary(ao["gregory"])
+        txt += "; non-negative cost weights: " + summary(ao["gregory"])
     whole = any(not r["lq"]["unbounded"] and not r["parallel_reactions"]["unbounded"]
                 and falls(r["lq"]) and falls(r["parallel_reactions"]) for r in ao.values())
     rows.append({"id": "7", "claim": "7. Higher-order Adams methods give more accurate optima at the same step",
