@@ -294,7 +294,7 @@ class VehicleParams:
     CdA: float = _f(0.66, "estimate: Cd 0.30 x A 2.17 m^2 (bmw-tech wiki dimensions)")
     rho_air: float = _f(1.2, "standard air")
     g: float = _f(9.81, "standard gravity")
-    drive_torque: float = _f(0.0, "choice: coasting, as the paper's car (22 -> ~20.5 m/s)")
+    drive_torque: float = _f(0.0, "choice: coasting, as the paper's car")
     speed_hold_gain: float = _f(0.0, "choice: 0 = off; > 0 adds K_v (U_set - u) to the rear "
                                      "drive torque (a 'driver' holding speed in test manoeuvres)")
     speed_hold_target: float = _f(22.0, "set point of the speed hold, m/s")

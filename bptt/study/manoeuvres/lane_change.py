@@ -65,7 +65,7 @@ class DoubleLaneChange:
     - ``U0 = 22`` m/s: the paper's figures start at about 22 m/s.
     - ``Y_max = 4`` m: the figures' lateral offset is about 4 m.
     - ``X0 = 66`` m ``= U0 * 3`` s: the manoeuvre is centred in the 6 s window, so
-      the car drives straight at both ends (X reaches about 130–140 m).
+      the car drives straight at both ends (it coasts, so it ends short of U0 * 6 s).
     - ``sigma = 20`` m, ``epsilon = 4``: judged so that the reference asks for a
       peak lateral acceleration ``U0^2 Y''`` of about 1.9 g, more than the tyres
       give at mu = 1, so that the ideal driver has to work near the limit as in
