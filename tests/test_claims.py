@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bptt.reproduce import claims as C
-from bptt.reproduce import load
-from bptt.reproduce.manoeuvres import DoubleLaneChange
+from bptt.study.manoeuvres import DoubleLaneChange
+from bptt.study.paper import claims as C
+from bptt.study.paper import load
 
 ROOT = Path(__file__).resolve().parent.parent
 VERDICTS = {"holds", "partly", "does not", C.NOT_TESTED}

@@ -139,8 +139,8 @@ def claims(results, records=None) -> list:
     tf = results["setting"]["tf"]
     have_rec = records is not None
     if have_rec:
-        from ..vehicle import VehicleParams
-        from .manoeuvres import DoubleLaneChange
+        from ...vehicle import VehicleParams
+        from ..manoeuvres import DoubleLaneChange
         manoeuvre = DoubleLaneChange(**results["setting"]["manoeuvre"])     # the stored runs' eqs. (41)-(45)
         wheelbase = VehicleParams().wheelbase
     rows = []
