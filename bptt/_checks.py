@@ -144,13 +144,23 @@ def check_signature(fn, name):
 _BOUNDS_CHECKED = weakref.WeakKeyDictionary()
 
 
-def bounds_checked(fn):
+def bounds_checked(fn, name=None):
     """``fn`` compiled again with ``boundscheck=True`` (memoised; cached on disk when
-    ``fn`` is). The copy has its own name so its cache entry never replaces ``fn``'s."""
+    ``fn`` is). The copy has its own name so its cache entry never replaces ``fn``'s.
+    With the role ``name`` (a key of :data:`ROLES`) it is compiled for the kernel's
+    argument types, ready to be passed to a kernel."""
     try:
-        return _BOUNDS_CHECKED[fn]
+        checked = _BOUNDS_CHECKED[fn]
     except (KeyError, TypeError):
-        pass
+        checked = _bounds_checked(fn)
+    if name is not None:
+        argtypes = ROLES[name][0]
+        if argtypes not in checked.overloads:
+            checked.compile(argtypes)
+    return checked
+
+
+def _bounds_checked(fn):
     py = fn.py_func
     copy = pytypes.FunctionType(py.__code__, py.__globals__, py.__name__, py.__defaults__,
                                 py.__closure__)
@@ -206,10 +216,13 @@ def _padded(arr, value, mark=None):
 class Probe:
     """Runs the callables of one problem at its probe points (see the module docstring)."""
 
-    def __init__(self, n_x, n_u, n_p):
+    def __init__(self, n_x, n_u, n_p, where=None):
         self.sizes = {"x": ("n_x = len(x0)", n_x), "u": ("n_u", n_u), "p": ("len(params)", n_p)}
+        self.where = where      # the place named in messages (default: the probe point)
 
     def _where(self, t):
+        if self.where is not None:
+            return self.where
         return f"at the probe point x = x0, u = {PROBE_U[t > 0]:g}, t = {t:g}"
 
     def run(self, fn, name, args, t):
@@ -361,6 +374,72 @@ def _same_type(exc, message):
     return new if str(new) == message else RuntimeError(message)
 
 
+# ---------------------------------------------------------------- user derivatives
+#: derivative callable -> the callable it differentiates
+_DERIVATIVE_OF = {"dynamics_jacobian": "dynamics", "running_cost_gradient": "running_cost",
+                  "inequality_jacobian": "inequality", "equality_jacobian": "equality"}
+#: relative tolerance of the comparison with central differences (their error at the
+#: probe points is ~1e-10 relative for smooth functions)
+DERIVATIVE_RTOL = 1e-4
+
+
+def _central(fn, x, u, t, p, j, h):
+    n = x.size
+    out = []
+    for s in (1.0, -1.0):
+        z = np.concatenate([x, u])
+        z[j] = z[j] + s * h
+        out.append(np.asarray(fn(z[:n].copy(), z[n:].copy(), t, p.copy()), dtype=np.float64))
+        if s > 0:
+            hp = z[j] - (x[j] if j < n else u[j - n])
+        else:
+            hm = (x[j] if j < n else u[j - n]) - z[j]
+    return (out[0] - out[1]) / (hp + hm)
+
+
+def check_derivatives(problem):
+    """Compare each user derivative with central differences of the function it
+    differentiates at the probe points; ValueError naming the callable, the entry and
+    both values on a mismatch beyond :data:`DERIVATIVE_RTOL` (at two step sizes, so a
+    kink next to a probe point is not taken for a wrong derivative)."""
+    pr = problem
+    n, m = pr.n_x, pr.n_u
+    p = pr.params
+    for deriv, base in _DERIVATIVE_OF.items():
+        dfn, fn = getattr(pr, deriv), getattr(pr, base)
+        if dfn is None or fn is None:
+            continue
+        for t in (0.0, 0.5 * pr.tf, pr.tf):
+            x, u = pr.x0.copy(), np.full(m, PROBE_U[t > 0])
+            try:
+                D = np.asarray(dfn(x.copy(), u.copy(), t, p.copy()), dtype=np.float64)
+                f0 = np.asarray(fn(x.copy(), u.copy(), t, p.copy()), dtype=np.float64)
+            except Exception:   # noqa: BLE001 - the probe reports raising callables
+                continue
+            if not (np.all(np.isfinite(D)) and np.all(np.isfinite(f0))):
+                continue
+            D = D.reshape(-1, n + m)
+            z = np.concatenate([x, u])
+            for j in range(n + m):
+                scale = max(1.0, abs(z[j]))
+                cols = [_central(fn, x, u, t, p, j, h * scale).ravel()
+                        for h in (K.H_CENTRAL, 1e-3 * K.H_CENTRAL ** 0.5)]
+                ref = np.maximum(1.0, np.maximum(np.abs(D[:, j]), np.abs(cols[0])))
+                ref = np.maximum(ref, np.abs(f0.ravel()) / scale)
+                bad = np.all([np.abs(D[:, j] - c) > DERIVATIVE_RTOL * ref for c in cols],
+                             axis=0)
+                if np.any(bad):
+                    r = int(np.flatnonzero(bad)[0])
+                    var = f"x[{j}]" if j < n else f"u[{j - n}]"
+                    entry = f"[{j}]" if deriv == "running_cost_gradient" else f"[{r}, {j}]"
+                    of = base if deriv == "running_cost_gradient" else f"{base}[{r}]"
+                    raise ValueError(
+                        f"{deriv}{entry} = {D[r, j]:.9g} at the probe point x = x0, "
+                        f"u = {PROBE_U[t > 0]:g}, t = {t:g}, but central differences of "
+                        f"{base} give d {of} / d {var} = {cols[0][r]:.9g}: the derivative "
+                        "is wrong (or pass check_derivatives=False to skip this check)")
+
+
 # ---------------------------------------------------------------- 3. replay
 def _fd_points(mode, v, label):
     """The finite-difference points of ``_column``/``terminal_gradient`` around ``v``."""
@@ -441,9 +520,27 @@ def _check_output(pr, name, out):
     return None
 
 
-def replay(disc, xi, ui, t, at, stages=False, differentiate=False, context=""):
+def _first_nonfinite(out):
+    """The first non-finite entry of a callable's output as text, or None."""
+    arr = np.asarray(out, dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(arr.ravel()))
+    if not bad.size:
+        return None
+    if arr.ndim == 0:
+        return f"{float(arr)}"
+    idx = tuple(int(i) for i in np.unravel_index(bad[0], arr.shape))
+    return f"{arr[idx]} at index {idx[0] if len(idx) == 1 else idx}"
+
+
+def replay(disc, xi, ui, t, at, stages=False, differentiate=False, context="",
+           checked=False, nonfinite=False):
     """Evaluate the callables at one step as the kernel did (see :func:`_evaluations`);
-    return the exception naming the first that raises or returns the wrong length."""
+    return the exception naming the first that raises or returns the wrong length.
+
+    ``checked``: each call also runs bounds-checked and with write detection (as the
+    probe), so an out-of-range index or a write names the argument and the index.
+    ``nonfinite``: a NaN/inf output is a failure too (NonFiniteError). Returns None
+    if nothing failed and ``nonfinite`` is set."""
     pr = disc.problem
     p = pr.params
     gen = _evaluations(disc, np.array(xi, dtype=np.float64),
@@ -460,7 +557,14 @@ def replay(disc, xi, ui, t, at, stages=False, differentiate=False, context=""):
                     continue
                 args = (xe.copy(), p.copy()) if ue is None else (xe.copy(), ue.copy(), te,
                                                                   p.copy())
-                kind, out = _outcome(fn, args)
+                if checked:
+                    pb = Probe(pr.n_x, pr.n_u, p.size, where=f"{at}{where}")
+                    try:
+                        kind, out = pb.run(fn, name, args, te)
+                    except (IndexError, ValueError) as exc:
+                        return exc
+                else:
+                    kind, out = _outcome(fn, args)
                 if kind == "raised":
                     new = _same_type(out, f"{name} raised {type(out).__name__}: {out} "
                                           f"{at}{where}")
@@ -470,28 +574,81 @@ def replay(disc, xi, ui, t, at, stages=False, differentiate=False, context=""):
                 if bad is not None:
                     return ValueError(f"{name} returned {bad[0]} {at}{where}; it must return "
                                       f"{bad[1]} at every call")
+                if nonfinite:
+                    val = _first_nonfinite(out)
+                    if val is not None:
+                        return NonFiniteError(f"{name} returned a non-finite value ({val}) "
+                                              f"{at}{where}")
                 if name == "dynamics":
                     sent = out
     except StopIteration:
         pass
+    if nonfinite:
+        return None
     return RuntimeError(f"{context or 'a kernel'} stopped on an exception {at} that did not "
                         "recur when the step was replayed in Python (is a callable not a "
                         "pure function of its arguments?)")
 
 
-def step_failure(disc, phase, step, x, u):
+class NonFiniteError(FloatingPointError):
+    """A state, cost, gradient or a callable's value became NaN or infinite."""
+
+
+def _at(disc, step):
+    N = disc.N
+    return (f"at step {step} (t = {step * disc.tau:.6g})" if step < N else
+            f"at the final state x(N), step N = {N} (t = {disc.problem.tf:.6g})")
+
+
+def step_failure(disc, phase, step, x, u, checked=False):
     """The exception for a kernel status ``failed_at(step)`` (or a raising terminal cost).
 
     ``phase``: "forward" (rows of ``x`` valid up to ``step``), "adjoint" (``step = N``:
-    the terminal cost's gradient) or "terminal" (the cost ``Phi(x(N))``)."""
-    N, tau = disc.N, disc.tau
-    at = f"at step {step} (t = {step * tau:.6g})" if step < N else \
-        f"at the final state x(N), step N = {N} (t = {disc.problem.tf:.6g})"
+    the terminal cost's gradient) or "terminal" (the cost ``Phi(x(N))``); ``checked``:
+    the kernel ran the bounds-checked callables with write detection
+    (:meth:`bptt.Discretization.verify`)."""
+    N = disc.N
+    at = _at(disc, step)
+    context = f"the {phase} pass" + (" (bounds-checked verification)" if checked else "")
     if step >= N:
         return replay(disc, x[N], None, disc.problem.tf, at,
-                      differentiate=phase == "adjoint", context=f"the {phase} pass")
-    return replay(disc, x[step], u[step], step * tau, at, stages=step < disc.order - 1,
-                  differentiate=phase == "adjoint", context=f"the {phase} pass")
+                      differentiate=phase == "adjoint", context=context, checked=checked)
+    return replay(disc, x[step], u[step], step * disc.tau, at, stages=step < disc.order - 1,
+                  differentiate=phase == "adjoint", context=context, checked=checked)
+
+
+def nonfinite_failure(disc, phase, step, x, u):
+    """The NonFiniteError for a kernel that met a NaN/inf at ``step``: the callable that
+    returned it there (replayed in the kernel's order and points), or, if every callable
+    was finite, the integration or the sweep that overflowed."""
+    N = disc.N
+    at = _at(disc, step)
+    if step >= N:
+        exc = replay(disc, x[N], None, disc.problem.tf, at,
+                     differentiate=phase == "adjoint", nonfinite=True)
+    else:
+        exc = replay(disc, x[step], u[step], step * disc.tau, at,
+                     stages=step < disc.order - 1, differentiate=phase == "adjoint",
+                     nonfinite=True)
+    if exc is not None:
+        return exc
+    what = {"forward": "the state x(i+1) of the forward pass",
+            "terminal": "the cost J = Phi(x(N)) + x_{n+1}(N)",
+            "adjoint": "the adjoint (costate) of the backward sweep"}[phase]
+    return NonFiniteError(f"{what} became non-finite {at}, although every callable returned "
+                          "finite values there: the recursion overflowed (a step tau beyond "
+                          "the stability limit, or a divergent trajectory)")
+
+
+def point_nonfinite(disc, what, x, u, t, step=None):
+    """The NonFiniteError for a single-point method whose result is not finite."""
+    at = f"at step {step} (t = {t:.6g})" if step is not None else \
+        (f"at t = {t:.6g}" if u is not None else "at the final state")
+    exc = replay(disc, x, u, t, f"{at} ({what})", differentiate=True, nonfinite=True)
+    if exc is not None:
+        return exc
+    return NonFiniteError(f"{what} gave non-finite values {at}, although every callable "
+                          "returned finite values there (the finite differences overflowed)")
 
 
 def point_failure(disc, what, x, u, t, exc, differentiate=True, stages=False):

@@ -17,7 +17,7 @@ point) stays the adjoint's.
 """
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from ._signatures import FINAL_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC, VECTOR_FN, float64, int64
 
@@ -25,6 +25,28 @@ _EPS = np.finfo(np.float64).eps
 _H_JAC = np.sqrt(_EPS)          # first differences (penalty Jacobians)
 _H_HESS = _EPS ** 0.25          # second differences
 _T3 = float64[:, :, ::1]
+#: parameters and weights: read-only accepted (a Problem's arrays are read-only)
+RVEC = types.Array(float64, 1, "C", readonly=True)
+
+
+@njit(inline="always")
+def _call(fn, z, n, t, p, xc, uc):
+    """``fn(x, u, t, p)`` with ``z = [x; u]`` copied into the scratch ``xc, uc``: a callable
+    never receives (and cannot change, or alias in its result) the stencil point ``z``
+    that is perturbed afterwards, nor a row of the caller's arrays (as in _kernels)."""
+    for r in range(n):
+        xc[r] = z[r]
+    for r in range(uc.size):
+        uc[r] = z[n + r]
+    return fn(xc, uc, t, p)
+
+
+@njit(inline="always")
+def _call_x(fn, x, p, xc):
+    """``fn(x, p)`` on a fresh copy ``xc`` of ``x``."""
+    for r in range(x.size):
+        xc[r] = x[r]
+    return fn(xc, p)
 
 
 @njit
@@ -69,19 +91,19 @@ def _unbump(z, ia, ib, s, va, vb):
 
 @njit
 def _values_F0(F0, z, n, t, p, ia, ib, ha, hb, vals):
-    xw, uw = z[:n], z[n:]
+    xc, uc = np.empty(n), np.empty(z.size - n)
     for s in range(vals.size):
         va, vb = _bump(z, ia, ib, ha, hb, s)
-        vals[s] = F0(xw, uw, t, p)
+        vals[s] = _call(F0, z, n, t, p, xc, uc)
         _unbump(z, ia, ib, s, va, vb)
 
 
 @njit
 def _values_w_phi(phi, w, z, n, t, p, ia, ib, ha, hb, vals):
-    xw, uw = z[:n], z[n:]
+    xc, uc = np.empty(n), np.empty(z.size - n)
     for s in range(vals.size):
         va, vb = _bump(z, ia, ib, ha, hb, s)
-        d = phi(xw, uw, t, p)
+        d = _call(phi, z, n, t, p, xc, uc)
         _unbump(z, ia, ib, s, va, vb)
         if d.size != n:
             raise ValueError("dynamics returned an array of the wrong length")
@@ -93,9 +115,10 @@ def _values_w_phi(phi, w, z, n, t, p, ia, ib, ha, hb, vals):
 
 @njit
 def _values_Phi0(Phi0, x, p, ia, ib, ha, hb, vals):
+    xc = np.empty(x.size)
     for s in range(vals.size):
         va, vb = _bump(x, ia, ib, ha, hb, s)
-        vals[s] = Phi0(x, p)
+        vals[s] = _call_x(Phi0, x, p, xc)
         _unbump(x, ia, ib, s, va, vb)
 
 
@@ -114,6 +137,15 @@ def _add_hessian(vals, ha, nv, scale, H):
 
 
 @njit(inline="always")
+def _owned(c, out):
+    """Copy a constraint's values into the kernel's own ``out`` (length-checked)."""
+    if c.size != out.size:
+        raise ValueError("a constraint callable returned an array of the wrong length")
+    for k in range(c.size):
+        out[k] = c[k]
+
+
+@njit(inline="always")
 def _check_length(c0, cj, Jc):
     if c0.size != Jc.shape[0] or cj.size != Jc.shape[0]:
         raise ValueError("a constraint callable returned an array of the wrong length")
@@ -122,12 +154,12 @@ def _check_length(c0, cj, Jc):
 @njit
 def _jacobian_vec(c, z, n, t, p, c0, Jc):
     """Forward-difference Jacobian (n_c x nv) of a penalty vector ``c(x, u, t)``."""
-    xw, uw = z[:n], z[n:]
+    xc, uc = np.empty(n), np.empty(z.size - n)
     for j in range(z.size):
         v = z[j]
         z[j] = v + _H_JAC * max(1.0, abs(v))
         hh = z[j] - v
-        cj = c(xw, uw, t, p)
+        cj = _call(c, z, n, t, p, xc, uc)
         z[j] = v
         _check_length(c0, cj, Jc)
         for k in range(c0.size):
@@ -137,11 +169,12 @@ def _jacobian_vec(c, z, n, t, p, c0, Jc):
 @njit
 def _jacobian_final(b, x, p, c0, Jc):
     """Forward-difference Jacobian (n_b x n) of the final conditions ``b(x)``."""
+    xc = np.empty(x.size)
     for j in range(x.size):
         v = x[j]
         x[j] = v + _H_JAC * max(1.0, abs(v))
         hh = x[j] - v
-        cj = b(x, p)
+        cj = _call_x(b, x, p, xc)
         x[j] = v
         _check_length(c0, cj, Jc)
         for k in range(c0.size):
@@ -179,9 +212,9 @@ def _stencil_arrays(nv):
             np.empty(S))
 
 
-@njit(int64(SCALAR_FN, VECTOR_FN, VECTOR_FN, VEC, VEC, VEC, int64, float64, MAT, MAT, _T3, _T3,
-            _T3, MAT, _T3), cache=True)
-def stage_hessians(F0, g, h, wg, wh, p, has_F0, tau, Xs, U, XJ, UJ, HZ, G0, GZ):
+@njit(int64(SCALAR_FN, VECTOR_FN, VECTOR_FN, RVEC, RVEC, RVEC, int64, float64, MAT, MAT, _T3,
+            _T3, _T3, MAT, _T3), cache=True)
+def stage_hessians(F0, g, h, wg, wh, p_in, has_F0, tau, Xs, U, XJ, UJ, HZ, G0, GZ):
     """Hessians ``HZ[i]`` (nv x nv) of the stage costs ``tau F`` along a trajectory (``k = 1``).
 
     ``tau (F0_zz + 2 K_h h_z^T h_z + 2 K_g g_z^T g_z [g >= 0])``: the plain
@@ -194,11 +227,14 @@ def stage_hessians(F0, g, h, wg, wh, p, has_F0, tau, Xs, U, XJ, UJ, HZ, G0, GZ):
     N, m = U.shape
     n = Xs.shape[1]
     nv = n + m
-    p = p.copy()                 # the callables get a private copy, as in _kernels
+    p = p_in.copy()              # the callables get a private copy, as in _kernels
     z = np.empty(nv)
     xw, uw = z[:n], z[n:]
+    xc, uc = np.empty(n), np.empty(m)
     ia, ib, ha, hb, vals = _stencil_arrays(nv)
     Jh = np.empty((wh.size, nv))
+    ch = np.empty(wh.size)      # constraint values, owned: a result may alias the scratch
+    cg = np.empty(wg.size)
     for i in range(N):
         t = i * tau
         xw[:] = Xs[i]
@@ -210,25 +246,25 @@ def stage_hessians(F0, g, h, wg, wh, p, has_F0, tau, Xs, U, XJ, UJ, HZ, G0, GZ):
             _values_F0(F0, z, n, t, p, ia, ib, ha, hb, vals)
             _add_hessian(vals, ha, nv, tau, Hi)
         if wh.size:
-            c0 = h(xw, uw, t, p)
-            _jacobian_vec(h, z, n, t, p, c0, Jh)
-            _add_gauss_newton(c0, Jh, wh, False, tau, Hi)
+            _owned(_call(h, z, n, t, p, xc, uc), ch)
+            _jacobian_vec(h, z, n, t, p, ch, Jh)
+            _add_gauss_newton(ch, Jh, wh, False, tau, Hi)
         if wg.size:
-            c0 = g(xw, uw, t, p)
-            _jacobian_vec(g, z, n, t, p, c0, GZ[i])
-            _add_gauss_newton(c0, GZ[i], wg, True, tau, Hi)
-            G0[i] = c0
+            _owned(_call(g, z, n, t, p, xc, uc), cg)
+            _jacobian_vec(g, z, n, t, p, cg, GZ[i])
+            _add_gauss_newton(cg, GZ[i], wg, True, tau, Hi)
+            G0[i] = cg
         if not (_finite(XJ[i]) and _finite(UJ[i]) and _finite(Hi)):
             return i
     return -1
 
 
-@njit(int64(TERMINAL_FN, FINAL_FN, VEC, VEC, int64, VEC, MAT), cache=True)
-def terminal_hessian(Phi0, b, wb, p, has_Phi0, x, H):
+@njit(int64(TERMINAL_FN, FINAL_FN, RVEC, RVEC, int64, VEC, MAT), cache=True)
+def terminal_hessian(Phi0, b, wb, p_in, has_Phi0, x, H):
     """Hessian (n x n) of the penalised terminal cost ``Phi`` of eq. (9): ``Phi0_xx``
     by differences plus the Gauss–Newton term ``2 K_b b_x^T b_x``. Returns -1 if finite."""
     n = x.size
-    p = p.copy()
+    p = p_in.copy()
     H[:, :] = 0.0
     xw = x.copy()
     if has_Phi0:
@@ -237,7 +273,7 @@ def terminal_hessian(Phi0, b, wb, p, has_Phi0, x, H):
         _values_Phi0(Phi0, xw, p, ia, ib, ha, hb, vals)
         _add_hessian(vals, ha, n, 1.0, H)
     if wb.size:
-        c0 = b(xw, p)
+        c0 = _call_x(b, xw, p, np.empty(n)).copy()     # owned (see stage_hessians)
         Jb = np.empty((c0.size, n))
         _jacobian_final(b, xw, p, c0, Jb)
         _add_gauss_newton(c0, Jb, wb, False, 1.0, H)
@@ -384,9 +420,9 @@ def _predicted_active(g0, gz, wg, tau, k, unbounded, n, Qx, Qu, Qxx, Qux, Quu):
     return added
 
 
-@njit(int64(VECTOR_FN, int64, VEC, float64, float64, MAT, MAT, _T3, _T3, _T3, VEC, MAT, _T3,
+@njit(int64(VECTOR_FN, int64, RVEC, float64, float64, MAT, MAT, _T3, _T3, _T3, RVEC, MAT, _T3,
             VEC, MAT, MAT, _T3, VEC), cache=True)
-def riccati(phi, second_order, p, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, VxxN, KFF, KFB,
+def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, VxxN, KFF, KFB,
             dV):
     """Backward Riccati sweep of iLQR / DDP for the Euler map ``x+ = x + tau phi``.
 
@@ -430,7 +466,7 @@ def riccati(phi, second_order, p, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, V
     Quk = np.empty(m)       # Q_uu k
     QK = np.empty((m, n))   # Q_uu K
     z = np.empty(nv)
-    p = p.copy()
+    p = p_in.copy()
     if second_order:
         ia, ib, ha, hb, vals = _stencil_arrays(nv)
     else:
@@ -525,14 +561,15 @@ def riccati(phi, second_order, p, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, V
     return -1
 
 
-@njit(int64(VECTOR_FN, VEC, VEC, float64, float64, MAT, MAT, MAT, _T3, MAT, MAT), cache=True)
-def rollout(phi, p, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw):
+@njit(int64(VECTOR_FN, RVEC, VEC, float64, float64, MAT, MAT, MAT, _T3, MAT, MAT), cache=True)
+def rollout(phi, p_in, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw):
     """Closed-loop forward pass ``u(i) = ubar(i) + alpha k(i) + K(i) (x(i) - xbar(i))``,
     ``x(i+1) = x(i) + tau phi(x(i), u(i), t_i)``. Writes ``Unew`` (and the states
     ``Xw``); returns -1, or the first step with a non-finite state."""
     N, m = Ubar.shape
     n = x0.size
-    p = p.copy()
+    p = p_in.copy()
+    xc, uc = np.empty(n), np.empty(m)
     Xw[0] = x0
     for i in range(N):
         for j in range(m):
@@ -540,7 +577,11 @@ def rollout(phi, p, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw):
             for r in range(n):
                 acc += KFB[i, j, r] * (Xw[i, r] - Xbar[i, r])
             Unew[i, j] = acc
-        d = phi(Xw[i], Unew[i], i * tau, p)
+        for r in range(n):
+            xc[r] = Xw[i, r]
+        for j in range(m):
+            uc[j] = Unew[i, j]
+        d = phi(xc, uc, i * tau, p)
         if d.size != n:
             raise ValueError("dynamics returned an array of the wrong length")
         for r in range(n):

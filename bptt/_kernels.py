@@ -23,15 +23,35 @@ of the number of threads, and bitwise those of the serial column-by-column
 sweep. (The thread count is not read inside the kernels: numba's
 ``get_num_threads`` in compiled code defeats the on-disk cache.)
 
+Argument order, every kernel: the user's callables (``phi, F0, g, h, Phi0, b,
+dphi, dF0, dg, dh``, those it needs, in that order), then the parameters
+``p``, the weights (``wg, wh, wb``), the options (``mode, exact, fd, chk``),
+the data (``x0``/``U``, ``tau``, coefficients, trajectory), the outputs, and
+last the scheduling integers (``workers, chunk``). (numba can pass a named
+tuple of first-class functions, but an explicit kernel signature over one
+is not expressible with the cached function types used here, so the order is
+fixed by convention instead.)
+
 Reliability: every array a user callable returns is checked for length at
 every call (one integer comparison; its dtype and layout are fixed when the
 Problem is built, :mod:`bptt._checks`), and a wrong length raises
 :class:`CallableOutputError`. ``forward`` and ``adjoint`` catch any
 exception of a step and return :func:`failed_at` of that step, so the caller
 can replay just that step in Python and say which callable failed, where
-(:func:`bptt._checks.step_failure`). User callables get a private
-copy of ``p``, so a callable that writes into ``p`` cannot change the
-problem or later calls.
+(:func:`bptt._checks.step_failure`).
+
+Memory: no callable ever receives memory the kernels read afterwards. Every
+call gets ``x`` and ``u`` freshly copied into per-kernel (per-worker) scratch
+vectors ``xc, uc`` (:func:`_call4`, :func:`_call2`: n + m float copies, no
+allocation), never a row of the state, slope or control arrays, and a private
+copy of ``p`` made once per kernel call. So a write into an argument cannot
+change the trajectory, the gradient or other threads' results, and a returned
+alias of an argument (``return x``, ``return u[:1]``) is read before the
+scratch is refilled. With ``chk = 1`` (the bounds-checked verification pass
+of :meth:`bptt.Discretization.verify`) each call is followed by a comparison
+of the scratch with its source and of ``p`` with the caller's array, and a
+difference raises :class:`ArgumentWriteError`, so the replay names the
+callable, the argument, the index, the step and the time.
 """
 
 import os
@@ -76,6 +96,10 @@ class CallableOutputError(ValueError):
     """A user callable returned an array of the wrong length inside a kernel."""
 
 
+class ArgumentWriteError(ValueError):
+    """A user callable wrote into one of its arguments (found with ``chk = 1``)."""
+
+
 @njit(int64(int64), cache=True)
 def failed_at(step):
     """Status code of an exception at ``step`` (``step = N`` is the terminal cost)."""
@@ -87,57 +111,109 @@ def failure_step(status: int):
     return -2 - int(status) if status <= -2 else None
 
 
+# ------------------------------------------------------------------ calls of user functions
 @njit(inline="always")
-def _running_part(F0, g, h, wg, wh, parts, x, u, t, p):
+def _load(dst, src):
+    for r in range(src.size):
+        dst[r] = src[r]
+
+
+@njit
+def _differs(a, b):
+    for r in range(a.size):
+        if a[r] != b[r] and not (a[r] != a[r] and b[r] != b[r]):
+            return True
+    return False
+
+
+@njit
+def _guard(xc, x, uc, u, p, p0):
+    """Raise if a call changed its copies of ``x``, ``u`` or the private ``p`` (``chk``)."""
+    if _differs(xc, x) or _differs(uc, u) or _differs(p, p0):
+        raise ArgumentWriteError("a callable wrote into its arguments")
+
+
+@njit(inline="always")
+def _call4(fn, x, u, t, p, ws, chk):
+    """``fn(x, u, t, p)`` on fresh copies of ``x``, ``u`` (scratch ``ws = (xc, uc, p0)``)."""
+    xc, uc, p0 = ws
+    _load(xc, x)
+    _load(uc, u)
+    out = fn(xc, uc, t, p)
+    if chk:
+        _guard(xc, x, uc, u, p, p0)
+    return out
+
+
+@njit(inline="always")
+def _call2(fn, x, p, ws, chk):
+    """``fn(x, p)`` on a fresh copy of ``x``."""
+    xc, uc, p0 = ws
+    _load(xc, x)
+    out = fn(xc, p)
+    if chk:
+        _guard(xc, x, uc, uc, p, p0)
+    return out
+
+
+@njit(inline="always")
+def _scratch(n, m, p0):
+    """Call scratch ``(xc, uc, p0)`` and the private copy of ``p`` for one kernel or worker."""
+    return (np.empty(n), np.empty(m), p0), p0.copy()
+
+
+# ------------------------------------------------------------------ the running cost
+@njit(inline="always")
+def _running_part(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t):
     """The pieces ``parts`` (``PART_*`` flags) of the penalised running cost F of eq. (8)."""
-    val = F0(x, u, t, p) if parts & PART_F0 else 0.0
+    val = _call4(F0, x, u, t, p, ws, chk) if parts & PART_F0 else 0.0
     if wh.size and parts & PART_H:
-        hv = h(x, u, t, p)
+        hv = _call4(h, x, u, t, p, ws, chk)
         if hv.size != wh.size:
             raise CallableOutputError("equality returned an array of the wrong length")
         for k in range(hv.size):
             val += wh[k] * hv[k] * hv[k]
     if wg.size and parts & PART_G:
-        gv = g(x, u, t, p)
+        gv = _call4(g, x, u, t, p, ws, chk)
         if gv.size != wg.size:
             raise CallableOutputError("inequality returned an array of the wrong length")
         for k in range(gv.size):
-            if gv[k] >= 0.0:  # H+(g), eq. (10)
+            # H+(g), eq. (10); a NaN constraint is not "satisfied": it makes F NaN
+            if not gv[k] < 0.0:
                 val += wg[k] * gv[k] * gv[k]
     return val
 
 
 @njit(inline="always")
-def _running(F0, g, h, wg, wh, x, u, t, p):
+def _running(F0, g, h, p, wg, wh, chk, ws, x, u, t):
     """Penalised running cost F of eq. (8)."""
-    return _running_part(F0, g, h, wg, wh, ALL_PARTS, x, u, t, p)
+    return _running_part(F0, g, h, p, wg, wh, ALL_PARTS, chk, ws, x, u, t)
 
 
 @njit(inline="always")
-def _slope(phi, F0, g, h, wg, wh, x, u, t, p, out):
+def _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, out):
     """Augmented slope f = [phi; F] of eq. (13); writes phi into ``out``, returns F."""
-    d = phi(x, u, t, p)
+    d = _call4(phi, x, u, t, p, ws, chk)
     if d.size != out.size:
         raise CallableOutputError("dynamics returned an array of the wrong length")
     for r in range(out.size):
         out[r] = d[r]
-    return _running(F0, g, h, wg, wh, x, u, t, p)
+    return _running(F0, g, h, p, wg, wh, chk, ws, x, u, t)
 
 
 @njit
-def _slope_at(phi, F0, g, h, wg, wh, x, u, t, p, out):
+def _slope_at(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, out):
     """``_slope`` as a real call: a ``try`` block in a kernel catches exceptions of
     called functions, not of code inlined into it (numba 0.68)."""
-    return _slope(phi, F0, g, h, wg, wh, x, u, t, p, out)
-
+    return _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, out)
 
 
 @njit(inline="always")
-def _terminal(Phi0, b, wb, x, p):
+def _terminal(Phi0, b, p, wb, chk, ws, x):
     """Penalised terminal cost Phi of eq. (9)."""
-    val = Phi0(x, p)
+    val = _call2(Phi0, x, p, ws, chk)
     if wb.size:
-        bv = b(x, p)
+        bv = _call2(b, x, p, ws, chk)
         if bv.size != wb.size:
             raise CallableOutputError("final returned an array of the wrong length")
         for k in range(bv.size):
@@ -154,7 +230,7 @@ def _all_finite(v):
 
 
 @njit
-def _rk4_stages(phi, F0, g, h, wg, wh, x, u, t, tau, p, f1, fc1, Z, K, Kc):
+def _rk4_stages(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, tau, f1, fc1, Z, K, Kc):
     """Stage points ``Z[s]`` and stage slopes ``K[s], Kc[s]`` of one classical RK4 step.
 
     Stage 1 is the already known slope ``f1, fc1`` at ``x``. Shared by the
@@ -170,16 +246,19 @@ def _rk4_stages(phi, F0, g, h, wg, wh, x, u, t, tau, p, f1, fc1, Z, K, Kc):
         c = half if s < 3 else tau
         for r in range(n):
             Z[s, r] = x[r] + c * K[s - 1, r]
-        Kc[s] = _slope(phi, F0, g, h, wg, wh, Z[s], u, t + c, p, K[s])
+        Kc[s] = _slope(phi, F0, g, h, p, wg, wh, chk, ws, Z[s], u, t + c, K[s])
 
 
-@njit(int64(*_FNS, VEC, VEC, VEC, VEC, MAT, float64, VEC, VEC, MAT, VEC, MAT, VEC), cache=True)
-def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, q, Xs, C, Fs, Fc):
+@njit(int64(*_FNS, VEC, VEC, VEC, int64, VEC, MAT, float64, VEC, VEC, MAT, VEC, MAT, VEC),
+      cache=True)
+def forward(phi, F0, g, h, p, wg, wh, chk, x0, U, tau, a, q, Xs, C, Fs, Fc):
     """Forward pass: RK4 for steps ``0..k-2``, Adams–Bashforth eq. (15) after.
 
     Fills states ``Xs``, cost state ``C`` (eq. (11)) and slopes ``Fs, Fc``
     (eq. (16)). With cost weights ``q`` (length N; empty: eq. (15) for the cost
-    state too) ``C`` is instead the running sum ``tau sum_{l<i} q(l) Fc(l)``. Returns -1 on success, the first step whose slope or next
+    state too) ``C`` is instead the running sum ``tau sum_{l<i} q(l) Fc(l)``.
+    ``chk = 1``: look for writes into the callables' arguments (see the module
+    docstring). Returns -1 on success, the first step whose slope or next
     state is not finite, or ``failed_at(i)`` if step ``i`` raised (the
     caller raises).
     """
@@ -189,24 +268,22 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, q, Xs, C, Fs, Fc):
     Z = np.empty((4, n))
     K = np.empty((4, n))
     Kc = np.empty(4)
-    p = p.copy()
-    uw = np.empty(U.shape[1])
+    ws, p = _scratch(n, U.shape[1], p)
     quad = q.size > 0
     Xs[0] = x0
     C[0] = 0.0
     for i in range(N):
         t = i * tau
-        uw[:] = U[i]      # callables never see the caller's control array
         try:
-            Fc[i] = _slope_at(phi, F0, g, h, wg, wh, Xs[i], uw, t, p, Fs[i])
+            Fc[i] = _slope_at(phi, F0, g, h, p, wg, wh, chk, ws, Xs[i], U[i], t, Fs[i])
         except Exception:  # any exception: the caller replays step i
             return failed_at(i)
         if not (_all_finite(Fs[i]) and np.isfinite(Fc[i])):
             return i
         if i < k - 1:
             try:
-                _rk4_stages(phi, F0, g, h, wg, wh, Xs[i], uw, t, tau, p, Fs[i], Fc[i], Z, K,
-                            Kc)
+                _rk4_stages(phi, F0, g, h, p, wg, wh, chk, ws, Xs[i], U[i], t, tau, Fs[i],
+                            Fc[i], Z, K, Kc)
             except Exception:
                 return failed_at(i)
             w = tau / 6.0
@@ -232,20 +309,18 @@ def forward(phi, F0, g, h, wg, wh, p, x0, U, tau, a, q, Xs, C, Fs, Fc):
     return -1
 
 
-@njit(float64(*_TERM, VEC, VEC, VEC), cache=True)
-def terminal(Phi0, b, wb, x, p):
+@njit(float64(*_TERM, VEC, VEC, int64, VEC), cache=True)
+def terminal(Phi0, b, p, wb, chk, x):
     """Penalised terminal cost Phi(x(N)), eq. (9)."""
-    return _terminal(Phi0, b, wb, x, p.copy())
+    ws, pw = _scratch(x.size, 0, p)
+    return _terminal(Phi0, b, pw, wb, chk, ws, x)
 
 
-@njit(float64(*_TERM, VEC, int64, VEC, VEC, VEC), cache=True)
-def terminal_gradient(Phi0, b, wb, mode, x, p, out):
-    """``dPhi/dx`` at ``x`` by finite differences (central unless mode is FORWARD).
-
-    Writes ``out`` and returns Phi(x): the first block of eq. (35).
-    """
-    p = p.copy()
-    base = _terminal(Phi0, b, wb, x, p)
+@njit
+def _terminal_gradient(Phi0, b, p, wb, mode, chk, ws, x, out):
+    """``dPhi/dx`` at ``x`` by finite differences (central unless mode is FORWARD);
+    writes ``out`` and returns Phi(x): the first block of eq. (35)."""
+    base = _terminal(Phi0, b, p, wb, chk, ws, x)
     xw = x.copy()
     for j in range(x.size):
         v0 = xw[j]
@@ -253,22 +328,29 @@ def terminal_gradient(Phi0, b, wb, mode, x, p, out):
         if mode == FORWARD:
             xw[j] = v0 + H_FORWARD * scale
             hp = xw[j] - v0
-            fp = _terminal(Phi0, b, wb, xw, p)
+            fp = _terminal(Phi0, b, p, wb, chk, ws, xw)
             out[j] = (fp - base) / hp
         else:
             xw[j] = v0 + H_CENTRAL * scale
             hp = xw[j] - v0
-            fp = _terminal(Phi0, b, wb, xw, p)
+            fp = _terminal(Phi0, b, p, wb, chk, ws, xw)
             xw[j] = v0 - H_CENTRAL * scale
             hm = v0 - xw[j]
-            fm = _terminal(Phi0, b, wb, xw, p)
+            fm = _terminal(Phi0, b, p, wb, chk, ws, xw)
             out[j] = (fp - fm) / (hp + hm)
         xw[j] = v0
     return base
 
 
+@njit(float64(*_TERM, VEC, VEC, int64, int64, VEC, VEC), cache=True)
+def terminal_gradient(Phi0, b, p, wb, mode, chk, x, out):
+    """``dPhi/dx`` at ``x`` (eq. (35)), see :func:`_terminal_gradient`."""
+    ws, pw = _scratch(x.size, 0, p)
+    return _terminal_gradient(Phi0, b, pw, wb, mode, chk, ws, x, out)
+
+
 @njit(inline="always")
-def _fd_column(phi, F0, g, h, wg, wh, mode, x, u, t, p, fb, fcb, j, col, tmp):
+def _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, ws, x, u, t, fb, fcb, j, col, tmp):
     """Column ``j`` of the augmented Jacobian ``[X U]`` (eq. (36)) by forward or central
     differences of the augmented slope (13); writes ``col``, returns the cost-row entry.
 
@@ -285,7 +367,7 @@ def _fd_column(phi, F0, g, h, wg, wh, mode, x, u, t, p, fb, fcb, j, col, tmp):
     if mode == FORWARD:
         v[jj] = v0 + H_FORWARD * scale
         hh = v[jj] - v0
-        fc = _slope(phi, F0, g, h, wg, wh, x, u, t, p, tmp)
+        fc = _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, tmp)
         v[jj] = v0
         for r in range(n):
             col[r] = (tmp[r] - fb[r]) / hh
@@ -293,10 +375,10 @@ def _fd_column(phi, F0, g, h, wg, wh, mode, x, u, t, p, fb, fcb, j, col, tmp):
     hc = H_CENTRAL * scale
     v[jj] = v0 + hc
     hp = v[jj] - v0
-    fcp = _slope(phi, F0, g, h, wg, wh, x, u, t, p, tmp)
+    fcp = _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, tmp)
     v[jj] = v0 - hc
     hm = v0 - v[jj]
-    fcm = _slope(phi, F0, g, h, wg, wh, x, u, t, p, col)
+    fcm = _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, col)
     v[jj] = v0
     for r in range(n):
         col[r] = (tmp[r] - col[r]) / (hp + hm)
@@ -304,7 +386,7 @@ def _fd_column(phi, F0, g, h, wg, wh, mode, x, u, t, p, fb, fcb, j, col, tmp):
 
 
 @njit(inline="always")
-def _fd_cost_entry(F0, g, h, wg, wh, parts, x, u, t, p, j):
+def _fd_cost_entry(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t, j):
     """Central difference of the pieces ``parts`` of F (eq. (8)) with respect to
     ``z_j``, ``z = [x; u]``; ``x``, ``u`` are perturbed in place and restored exactly."""
     n = x.size
@@ -314,24 +396,24 @@ def _fd_cost_entry(F0, g, h, wg, wh, parts, x, u, t, p, j):
     hc = H_CENTRAL * max(1.0, abs(v0))
     v[jj] = v0 + hc
     hp = v[jj] - v0
-    fcp = _running_part(F0, g, h, wg, wh, parts, x, u, t, p)
+    fcp = _running_part(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t)
     v[jj] = v0 - hc
     hm = v0 - v[jj]
-    fcm = _running_part(F0, g, h, wg, wh, parts, x, u, t, p)
+    fcm = _running_part(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t)
     v[jj] = v0
     return (fcp - fcm) / (hp + hm)
 
 
 @njit(inline="always")
-def _penalty_row(c, dc, w, one_sided, x, u, t, p, B, n):
+def _penalty_row(c, dc, p, w, one_sided, chk, ws, x, u, t, B, n):
     """Adds the exact gradient of ``sum_k w_k c_k^2`` (``one_sided``: times H+(c_k),
     eq. (10)), ``2 w_k c_k dc_k/dz``, into the cost row ``B[:, n]``."""
-    cv = c(x, u, t, p)
-    J = dc(x, u, t, p)
+    cv = _call4(c, x, u, t, p, ws, chk)
     if cv.size != w.size:
         if one_sided:
             raise CallableOutputError("inequality returned an array of the wrong length")
         raise CallableOutputError("equality returned an array of the wrong length")
+    J = _call4(dc, x, u, t, p, ws, chk)
     if J.shape[0] != w.size or J.shape[1] != B.shape[0]:
         if one_sided:
             raise CallableOutputError("inequality_jacobian returned an array of the wrong shape")
@@ -346,10 +428,13 @@ def _penalty_row(c, dc, w, one_sided, x, u, t, p, B, n):
 
 # explicit signatures on the shared pieces below: one compilation each (callers passing
 # integer constants would otherwise get their own literal-typed copies)
-@njit(types.void(*_FNS, *_DERIVS, VEC, VEC, int64, int64, int64, VEC, VEC, float64, VEC, VEC,
-                 float64, MAT, VEC, VEC), cache=True)
-def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x, u, t, p,
-                   fb, fcb, B, col, tmp):
+_WS = types.UniTuple(VEC, 3)
+
+
+@njit(types.void(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, int64, _WS, VEC, VEC,
+                 float64, VEC, float64, MAT, VEC, VEC), cache=True)
+def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, ws,
+                   x, u, t, fb, fcb, B, col, tmp):
     """The augmented basic Jacobian ``[X U]`` of eq. (36) at one point, by columns into ``B``.
 
     FORWARD/CENTRAL: finite differences of the augmented slope (13) (the base
@@ -364,18 +449,19 @@ def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x,
     nv = n + u.size
     if mode != ANALYTIC:
         for j in range(nv):
-            B[j, n] = _fd_column(phi, F0, g, h, wg, wh, mode, x, u, t, p, fb, fcb, j, col, tmp)
+            B[j, n] = _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, ws, x, u, t, fb, fcb, j,
+                                 col, tmp)
             for r in range(n):
                 B[j, r] = col[r]
         return
-    jac = dphi(x, u, t, p)
+    jac = _call4(dphi, x, u, t, p, ws, chk)
     if jac.shape[0] != n or jac.shape[1] != nv:
         raise CallableOutputError("dynamics_jacobian returned an array of the wrong shape")
     for j in range(nv):
         for r in range(n):
             B[j, r] = jac[r, j]
     if exact & PART_F0:
-        d = dF0(x, u, t, p)
+        d = _call4(dF0, x, u, t, p, ws, chk)
         if d.size != nv:
             raise CallableOutputError("running_cost_gradient returned an array of the wrong "
                                       "length")
@@ -385,12 +471,12 @@ def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x,
         for j in range(nv):
             B[j, n] = 0.0
     if wh.size and exact & PART_H:
-        _penalty_row(h, dh, wh, False, x, u, t, p, B, n)
+        _penalty_row(h, dh, p, wh, False, chk, ws, x, u, t, B, n)
     if wg.size and exact & PART_G:
-        _penalty_row(g, dg, wg, True, x, u, t, p, B, n)
+        _penalty_row(g, dg, p, wg, True, chk, ws, x, u, t, B, n)
     if fd:
         for j in range(nv):
-            e = _fd_cost_entry(F0, g, h, wg, wh, fd, x, u, t, p, j)
+            e = _fd_cost_entry(F0, g, h, p, wg, wh, fd, chk, ws, x, u, t, j)
             # nothing exact: the difference itself (bitwise, not 0.0 + e)
             B[j, n] = e if exact == 0 else B[j, n] + e
 
@@ -411,7 +497,7 @@ def _accumulate(B, lam, lamc, gx, gu):
 
 
 @njit
-def _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U, tau,
+def _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, U, tau,
                    Xs, Fs, Fc, lo, hi, l0, B, status):
     """One worker: the columns at steps ``lo..hi-1`` into ``B[l - l0]``, with its own
     scratch and copy of ``p``; ``status[l - l0]`` is 1 where a callable raised, else 0."""
@@ -419,7 +505,7 @@ def _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p,
         return
     n = Xs.shape[1]
     m = U.shape[1]
-    pw = p.copy()
+    ws, pw = _scratch(n, m, p)
     xw = np.empty(n)
     uw = np.empty(m)
     col = np.empty(n)
@@ -429,28 +515,28 @@ def _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p,
         uw[:] = U[l]
         status[l - l0] = 0
         try:
-            _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, xw, uw,
-                           l * tau, pw, Fs[l], Fc[l], B[l - l0], col, tmp)
+            _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, pw, wg, wh, mode, exact, fd, chk,
+                           ws, xw, uw, l * tau, Fs[l], Fc[l], B[l - l0], col, tmp)
         except Exception:  # the caller replays step l
             status[l - l0] = 1
 
 
-@njit(types.void(*_FNS, *_DERIVS, VEC, VEC, int64, int64, int64, VEC, MAT, float64, MAT, MAT,
-                 VEC, int64, int64, _T3, _I64V, int64), parallel=True, cache=True)
-def _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U, tau,
-                      Xs, Fs, Fc, l0, l1, B, status, workers):
+@njit(types.void(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, int64, MAT, float64,
+                 MAT, MAT, VEC, int64, int64, _T3, _I64V, int64), parallel=True, cache=True)
+def _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, U,
+                      tau, Xs, Fs, Fc, l0, l1, B, status, workers):
     """The columns at steps ``l0..l1-1`` on ``workers`` contiguous blocks, in parallel."""
     L = l1 - l0
     for w in prange(workers):
-        _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U, tau,
-                       Xs, Fs, Fc, l0 + (w * L) // workers, l0 + ((w + 1) * L) // workers, l0,
-                       B, status)
+        _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, U,
+                       tau, Xs, Fs, Fc, l0 + (w * L) // workers,
+                       l0 + ((w + 1) * L) // workers, l0, B, status)
 
 
-@njit(int64(*_FNS, *_TERM, *_DERIVS, VEC, VEC, VEC, VEC, int64, int64, int64, MAT, float64,
-            VEC, VEC, MAT, MAT, VEC, MAT, MAT, int64, int64), cache=True)
-def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exact, fd, U, tau,
-            a, q, Xs, Fs, Fc, Lam, G, workers, chunk):
+@njit(int64(*_FNS, *_TERM, *_DERIVS, VEC, VEC, VEC, VEC, int64, int64, int64, int64, MAT,
+            float64, VEC, VEC, MAT, MAT, VEC, MAT, MAT, int64, int64), cache=True)
+def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exact, fd, chk,
+            U, tau, a, q, Xs, Fs, Fc, Lam, G, workers, chunk):
     """Exact gradient of the discrete cost by a backward (adjoint) sweep, Sec. III.
 
     The row vector ``lam^T(i) = J_x~^T(N) D(i)`` of the paper's recursion
@@ -471,10 +557,11 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
     N, m = U.shape
     n = Xs.shape[1]
     k = a.size
-    p = p.copy()
+    p0 = p
+    ws, p = _scratch(n, m, p0)
     tmode = FORWARD if mode == FORWARD else CENTRAL
     try:
-        terminal_gradient(Phi0, b, wb, tmode, Xs[N], p, Lam[N])
+        terminal_gradient(Phi0, b, p0, wb, tmode, chk, Xs[N], Lam[N])
     except Exception:
         return failed_at(N)
     chunk = max(1, min(chunk, N))
@@ -500,8 +587,8 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
     l1 = N
     while l1 > 0:
         l0 = max(0, l1 - chunk)
-        _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p, U,
-                          tau, Xs, Fs, Fc, l0, l1, B, status, workers)
+        _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, p0, wg, wh, mode, exact, fd, chk,
+                          U, tau, Xs, Fs, Fc, l0, l1, B, status, workers)
         stop = l0 - 1           # the sweep of this chunk ends above the last step that raised
         for l in range(l1 - 1, l0 - 1, -1):
             if status[l - l0]:
@@ -527,12 +614,11 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
                     Lam[l, r] = Lam[l + 1, r] + gx[r]
             else:
                 # RK4 step l (eq. (15) start-up): reverse through stages 4..1.
-                xw[:] = Xs[l]
                 uw[:] = U[l]
                 lamn = Lam[l + 1]
                 try:
-                    _rk4_stages(phi, F0, g, h, wg, wh, xw, uw, t, tau, p, Fs[l], Fc[l], Z, K,
-                                Kc)
+                    _rk4_stages(phi, F0, g, h, p, wg, wh, chk, ws, Xs[l], uw, t, tau, Fs[l],
+                                Fc[l], Z, K, Kc)
                     for r in range(n):
                         kb[3, r] = w6 * lamn[r]
                     kbc[3] = wc * w6
@@ -540,8 +626,9 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
                         ts = t + (0.5 * tau if s < 3 else tau)
                         zb[:] = 0.0
                         xw[:] = Z[s]
-                        _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact,
-                                       fd, xw, uw, ts, p, K[s], Kc[s], Bs, col, tmp)
+                        _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode,
+                                       exact, fd, chk, ws, xw, uw, ts, K[s], Kc[s], Bs, col,
+                                       tmp)
                         _accumulate(Bs, kb[s], kbc[s], zb, gu)
                         for r in range(n):
                             gx[r] += zb[r]
@@ -569,14 +656,14 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, wg, wh, wb, p, mode, exac
     return OK
 
 
-@njit(int64(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, MAT, float64, MAT, MAT, VEC,
-            _T3, _I64V, int64), cache=True)
-def step_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, p, mode, exact, fd, U, tau, Xs, Fs,
-                 Fc, B, status, workers):
+@njit(int64(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, int64, MAT, float64, MAT,
+            MAT, VEC, _T3, _I64V, int64), cache=True)
+def step_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, U, tau, Xs,
+                 Fs, Fc, B, status, workers):
     """The basic Jacobians of eq. (36) at every step, ``B[l]`` as in :func:`adjoint`
     (bitwise), on ``workers`` threads. Returns the last step that raised, or -1."""
     N = U.shape[0]
-    _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, p.copy(), U,
+    _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, U,
                       tau, Xs, Fs, Fc, 0, N, B, status, workers)
     for l in range(N - 1, -1, -1):
         if status[l]:
@@ -584,21 +671,23 @@ def step_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, p, mode, exact, fd, U
     return -1
 
 
-@njit(int64(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, VEC, VEC, float64, VEC,
-            float64, MAT), cache=True)
-def point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, p, mode, exact, fd, x, u, t, fb,
-                  fcb, B):
+@njit(int64(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, int64, VEC, VEC, float64,
+            VEC, float64, MAT), cache=True)
+def point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, x, u, t,
+                  fb, fcb, B):
     """Basic Jacobians at one point by columns, ``B`` (n + m, n + 1) as in :func:`adjoint`
     (bitwise the columns the sweep uses), for the teaching recursion (28)–(32)."""
     n = x.size
-    _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, wg, wh, mode, exact, fd, x.copy(),
-                   u.copy(), t, p.copy(), fb, fcb, B, np.empty(n), np.empty(n))
+    ws, pw = _scratch(n, u.size, p)
+    _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, pw, wg, wh, mode, exact, fd, chk, ws,
+                   x.copy(), u.copy(), t, fb, fcb, B, np.empty(n), np.empty(n))
     return 0
 
 
-@njit(int64(*_FNS, VEC, VEC, VEC, VEC, VEC, float64, float64, VEC, float64, MAT, MAT, VEC),
-      cache=True)
-def rk4_stages(phi, F0, g, h, wg, wh, p, x, u, t, tau, f1, fc1, Z, K, Kc):
+@njit(int64(*_FNS, VEC, VEC, VEC, int64, VEC, VEC, float64, float64, VEC, float64, MAT, MAT,
+            VEC), cache=True)
+def rk4_stages(phi, F0, g, h, p, wg, wh, chk, x, u, t, tau, f1, fc1, Z, K, Kc):
     """Stage points and slopes of one start-up RK4 step (for the teaching recursion)."""
-    _rk4_stages(phi, F0, g, h, wg, wh, x, u, t, tau, p.copy(), f1, fc1, Z, K, Kc)
+    ws, pw = _scratch(x.size, u.size, p)
+    _rk4_stages(phi, F0, g, h, pw, wg, wh, chk, ws, x, u, t, tau, f1, fc1, Z, K, Kc)
     return 0

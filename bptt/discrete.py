@@ -9,6 +9,7 @@ import numba
 import numpy as np
 
 from . import _checks
+from ._checks import NonFiniteError
 from . import _kernels as K
 from .adams import adams_bashforth_coefficients, check_order, cost_weights
 from .problem import Problem
@@ -17,10 +18,6 @@ __all__ = ["Discretization", "Trajectory", "discretize", "NonFiniteError"]
 
 _JACOBIANS = {"forward": K.FORWARD, "central": K.CENTRAL, "analytic": K.ANALYTIC}
 COST_RULES = ("adams", "gregory")
-
-
-class NonFiniteError(FloatingPointError):
-    """A state, cost or gradient became NaN or infinite."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,7 +46,7 @@ class Trajectory:
 
 
 def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forward",
-               threads=None, cost_rule: str = "adams"):
+               threads=None, cost_rule: str = "adams", check=True):
     """Discretise ``problem`` on ``N`` equal steps ``tau = tf / N``.
 
     Parameters
@@ -83,8 +80,16 @@ def discretize(problem: Problem, N: int, order: int = 1, jacobian: str = "forwar
         ``tau * sum_l w(l) F(l)`` with the non-negative weights of order
         ``order`` of :func:`bptt.adams.cost_weights`, the plant still by eq. (15).
         Identical for ``order = 1``.
+    check : {True, False, "always"}
+        Verification of the visited path (:meth:`Discretization.verify`): the
+        forward pass (and, at the first gradient, the backward pass) is replayed
+        with ``boundscheck=True`` compilations of the user's callables and with
+        write detection before the fast kernels run it. ``True`` (default): the
+        first ``trajectory``/``cost`` and the first gradient of this
+        discretisation; ``"always"``: every call (about twice the time);
+        ``False``: never (call ``verify`` yourself).
     """
-    return Discretization(problem, N, order, jacobian, threads, cost_rule)
+    return Discretization(problem, N, order, jacobian, threads, cost_rule, check)
 
 
 class Discretization:
@@ -97,7 +102,7 @@ class Discretization:
     """
 
     def __init__(self, problem: Problem, N: int, order: int = 1, jacobian: str = "forward",
-                 threads=None, cost_rule: str = "adams"):
+                 threads=None, cost_rule: str = "adams", check=True):
         if not isinstance(problem, Problem):
             raise TypeError(f"problem must be a bptt.Problem, got {type(problem).__name__}")
         self.order = check_order(order)
@@ -111,7 +116,12 @@ class Discretization:
             raise ValueError('jacobian="analytic" needs Problem(dynamics_jacobian=...)')
         if cost_rule not in COST_RULES:
             raise ValueError(f"cost_rule must be one of {COST_RULES}, got {cost_rule!r}")
+        if not (check is True or check is False or check == "always"):
+            raise ValueError(f'check must be True, False or "always", got {check!r}')
         self.problem = problem
+        self.check = check
+        #: which passes still need their first verification (check=True)
+        self._unverified = {"forward", "adjoint"} if check else set()
         self.N = int(N)
         self.cost_rule = cost_rule
         #: weights w(l) of the running cost (units of tau); empty: eq. (15) (cost_rule "adams")
@@ -127,6 +137,12 @@ class Discretization:
         self.n_x, self.n_u = problem.n_x, problem.n_u
         self._fns = problem.functions()
         self._derivs = problem.derivatives()
+        # the kernels' own writable copies (the Problem's arrays are read-only)
+        self._p = problem.params.copy()
+        self._x0 = problem.x0.copy()
+        self._wg = problem.inequality_weight.copy()
+        self._wh = problem.equality_weight.copy()
+        self._wb = problem.final_weight.copy()
         # pieces of F (eq. (8)) with an exact derivative / by central differences (analytic)
         exact = fd = 0
         for part, fn, deriv in ((K.PART_F0, problem.running_cost, problem.running_cost_gradient),
@@ -144,35 +160,116 @@ class Discretization:
         ``(N * n_u,)`` vector is reshaped); raises on a wrong shape or NaN/inf."""
         return control_array(u, self.N, self.n_u)
 
+    def _vector(self, v, size, name):
+        """``v`` as a fresh writable float64 vector of length ``size``, or a one-sentence error."""
+        return vector_array(v, size, name)
+
+    def _time(self, t, name="t"):
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(t):
+            raise TypeError(f"{name} must be a finite float, got {t!r}")
+        return float(t)
+
+    def _trajectory_arg(self, tr, name="tr"):
+        """A :class:`Trajectory` of this grid, with finite writable arrays of its shapes."""
+        if not isinstance(tr, Trajectory):
+            raise TypeError(f"{name} must be a bptt.Trajectory (from disc.trajectory(u)), got "
+                            f"{type(tr).__name__}")
+        N, n, m = self.N, self.n_x, self.n_u
+        shapes = {"u": (N, m), "x": (N + 1, n), "c": (N + 1,), "f": (N + 1, n),
+                  "fc": (N + 1,)}
+        for field, shape in shapes.items():
+            arr = getattr(tr, field)
+            if not isinstance(arr, np.ndarray) or arr.shape != shape \
+                    or arr.dtype != np.float64:
+                raise ValueError(f"{name}.{field} must be a float64 array of shape {shape} "
+                                 f"(a Trajectory of this grid, N = {N}), got "
+                                 f"{getattr(arr, 'shape', type(arr).__name__)}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name}.{field} must be finite, got NaN or inf entries")
+        if not all(getattr(tr, f).flags.writeable and getattr(tr, f).flags.c_contiguous
+                   for f in shapes):   # the kernels are compiled for writable C arrays
+            tr = Trajectory(**{f: np.array(getattr(tr, f), order="C") for f in shapes},
+                            cost=tr.cost)
+        return tr
+
     def _args(self):
-        # the four running-cost callables and their weights, in kernel order
+        # the four running-cost callables, the parameters and their weights, in kernel order
         phi, F0, g, h = self._fns[:4]
+        return phi, F0, g, h, self._p, self._wg, self._wh
+
+    # -- verification of the visited path -------------------------------------------
+    def _checked_fns(self):
+        """The callables compiled with ``boundscheck=True`` (package defaults unchanged)."""
+        try:
+            return self._checked
+        except AttributeError:
+            pass
         pr = self.problem
-        return phi, F0, g, h, pr.inequality_weight, pr.equality_weight
+        names = ("dynamics", "running_cost", "inequality", "equality", "terminal_cost",
+                 "final", "dynamics_jacobian")
+        fns = tuple(fn if getattr(pr, nm) is None else _checks.bounds_checked(fn, nm)
+                    for nm, fn in zip(names, self._fns))
+        dnames = ("running_cost_gradient", "inequality_jacobian", "equality_jacobian")
+        derivs = tuple(fn if getattr(pr, nm) is None else _checks.bounds_checked(fn, nm)
+                       for nm, fn in zip(dnames, self._derivs))
+        self._checked = (fns, derivs)
+        return self._checked
+
+    def verify(self, u, gradient: bool = True) -> None:
+        """Replay the path that ``u`` visits with bounds-checked, write-detecting callables.
+
+        The forward pass (and with ``gradient=True`` the backward pass, all its
+        finite-difference and RK4 stage points included) runs once more with every
+        user callable compiled with ``boundscheck=True`` and with each call's
+        arguments compared afterwards with what it was given. An out-of-range index
+        or a write into ``x``, ``u`` or ``p`` at any point of that path raises an
+        error naming the callable, the argument and index, the step and the time,
+        before the fast kernels run the path (where an out-of-range write would
+        corrupt memory). Returns None. Branches of a callable that this path does
+        not take, and indexing inside functions the callable calls (which the bounds
+        check does not reach), remain unchecked.
+        """
+        u = self.check_u(u)
+        fns, derivs = self._checked_fns()
+        tr = self._forward(u, fns, chk=1)
+        if gradient:
+            self._adjoint(tr, fns, derivs, chk=1)
+
+    def _verify_first(self, u, gradient):
+        if self.check == "always" or "forward" in self._unverified \
+                or (gradient and "adjoint" in self._unverified):
+            self.verify(u, gradient)
+            self._unverified.discard("forward")
+            if gradient:
+                self._unverified.discard("adjoint")
 
     # -- forward pass ----------------------------------------------------------
-    def trajectory(self, u) -> Trajectory:
-        """One forward pass, eqs. (15)–(16): states, cost state, slopes and ``J``."""
-        u = self.check_u(u)
+    def _forward(self, u, fns, chk=0) -> Trajectory:
         N, n = self.N, self.n_x
         x, c = np.empty((N + 1, n)), np.empty(N + 1)
         f, fc = np.zeros((N + 1, n)), np.zeros(N + 1)
-        pr = self.problem
-        status = K.forward(*self._args(), pr.params, pr.x0, u, self.tau, self.coefficients,
-                           self.cost_weights, x, c, f, fc)
+        phi, F0, g, h = fns[:4]
+        status = K.forward(phi, F0, g, h, self._p, self._wg, self._wh, chk, self._x0, u,
+                           self.tau, self.coefficients, self.cost_weights, x, c, f, fc)
         if status >= 0:
-            raise NonFiniteError(
-                f"the state or its derivative became non-finite at step {status} "
-                f"(t = {status * self.tau:.6g}): dynamics or running cost returned NaN/inf")
+            raise _checks.nonfinite_failure(self, "forward", status, x, u)
         if status != K.OK:
-            raise _checks.step_failure(self, "forward", K.failure_step(status), x, u)
+            raise _checks.step_failure(self, "forward", K.failure_step(status), x, u,
+                                       checked=bool(chk))
         try:
-            J = c[N] + K.terminal(self._fns[4], self._fns[5], pr.final_weight, x[N], pr.params)
+            J = c[N] + K.terminal(fns[4], fns[5], self._p, self._wb, chk, x[N])
         except Exception as exc:
-            raise _checks.step_failure(self, "terminal", N, x, u) from exc
+            raise _checks.step_failure(self, "terminal", N, x, u, checked=bool(chk)) from exc
         if not np.isfinite(J):
-            raise NonFiniteError(f"the cost is not finite: J = {J}")
+            raise _checks.nonfinite_failure(self, "terminal", N, x, u)
         return Trajectory(u=u, x=x, c=c, f=f, fc=fc, cost=float(J))
+
+    def trajectory(self, u) -> Trajectory:
+        """One forward pass, eqs. (15)–(16): states, cost state, slopes and ``J``."""
+        u = self.check_u(u)
+        self._verify_first(u, gradient=False)
+        return self._forward(u, self._fns)
 
     def simulate(self, u, include_cost: bool = False) -> np.ndarray:
         """States ``x(0..N)``, shape ``(N+1, n_x)`` (eqs. (15)–(16)).
@@ -180,6 +277,8 @@ class Discretization:
         With ``include_cost=True`` the cost state ``x_{n+1}`` of eq. (11) is
         appended as a last column.
         """
+        if not isinstance(include_cost, (bool, np.bool_)):
+            raise TypeError(f"include_cost must be True or False, got {include_cost!r}")
         tr = self.trajectory(u)
         return np.column_stack([tr.x, tr.c]) if include_cost else tr.x
 
@@ -220,27 +319,29 @@ class Discretization:
         finally:
             numba.set_num_threads(old)
 
-    def _adjoint(self, tr: Trajectory):
-        pr = self.problem
+    def _adjoint(self, tr: Trajectory, fns=None, derivs=None, chk=0):
+        fns = self._fns if fns is None else fns
+        derivs = self._derivs if derivs is None else derivs
         G = np.empty((self.N, self.n_u))
         lam = np.empty((self.N + 1, self.n_x))
-        phi, F0, g, h, Phi0, b, jac = self._fns
+        phi, F0, g, h, Phi0, b, jac = fns
         with self._parallel() as workers:
-            status = K.adjoint(phi, F0, g, h, Phi0, b, jac, *self._derivs, pr.inequality_weight,
-                               pr.equality_weight, pr.final_weight, pr.params, self._mode,
-                               *self._parts, tr.u, self.tau, self.coefficients, self.cost_weights,
-                               tr.x, tr.f,
+            status = K.adjoint(phi, F0, g, h, Phi0, b, jac, *derivs, self._p, self._wg,
+                               self._wh, self._wb, self._mode, *self._parts, chk, tr.u,
+                               self.tau, self.coefficients, self.cost_weights, tr.x, tr.f,
                                tr.fc, lam, G, workers, self._chunk)
         if status >= 0:
-            raise NonFiniteError(f"the adjoint became non-finite at step {status} "
-                                 f"(t = {status * self.tau:.6g})")
+            raise _checks.nonfinite_failure(self, "adjoint", status, tr.x, tr.u)
         if status != K.OK:
-            raise _checks.step_failure(self, "adjoint", K.failure_step(status), tr.x, tr.u)
+            raise _checks.step_failure(self, "adjoint", K.failure_step(status), tr.x, tr.u,
+                                       checked=bool(chk))
         return G, lam
 
     def value_and_gradient(self, u):
         """``(J, dJ/du)`` from one forward and one backward pass."""
-        tr = self.trajectory(u)
+        u = self.check_u(u)
+        self._verify_first(u, gradient=True)
+        tr = self._forward(u, self._fns)
         return tr.cost, self._adjoint(tr)[0]
 
     def gradient(self, u, method: str = "adjoint") -> np.ndarray:
@@ -265,14 +366,17 @@ class Discretization:
         (already in the Adams history) held fixed; for ``k = 1``, and at ``i = 0``,
         it is the plain total derivative.
         """
-        return self._adjoint(self.trajectory(u))[1]
+        u = self.check_u(u)
+        self._verify_first(u, gradient=True)
+        return self._adjoint(self._forward(u, self._fns))[1]
 
     # -- pieces of the gradient, for the teaching recursion and second-order methods --
     def _kernel_args(self):
-        # callables, derivative callables, weights and parameters of the Jacobian kernels
-        phi, F0, g, h, wg, wh = self._args()
-        return (phi, F0, g, h, self._fns[6], *self._derivs, wg, wh, self.problem.params,
-                self._mode, *self._parts)
+        # callables, derivative callables, parameters, weights and options of the Jacobian
+        # kernels (chk = 0)
+        phi, F0, g, h = self._fns[:4]
+        return (phi, F0, g, h, self._fns[6], *self._derivs, self._p, self._wg, self._wh,
+                self._mode, *self._parts, 0)
 
     def _split(self, B):
         """Columns ``B`` (..., n+m, n+1) of eq. (36) as augmented ``X`` (..., n+1, n+1) and
@@ -290,13 +394,18 @@ class Discretization:
         differences). The last column of ``X`` (cost state) is zero. Bitwise
         the Jacobians the adjoint sweep uses.
         """
+        x = self._vector(x, self.n_x, "x")
+        u = self._vector(u, self.n_u, "u")
+        t = self._time(t)
+        f = self._vector(f, self.n_x, "f")
+        fc = self._time(fc, "fc")
         B = np.empty((self.n_x + self.n_u, self.n_x + 1))
         try:
-            K.point_columns(*self._kernel_args(), np.ascontiguousarray(x, dtype=np.float64),
-                            np.ascontiguousarray(u, dtype=np.float64), float(t),
-                            np.ascontiguousarray(f, dtype=np.float64), float(fc), B)
+            K.point_columns(*self._kernel_args(), x, u, t, f, fc, B)
         except Exception as exc:
-            raise _checks.point_failure(self, "point_jacobian", x, u, float(t), exc) from exc
+            raise _checks.point_failure(self, "point_jacobian", x, u, t, exc) from exc
+        if not np.all(np.isfinite(B)):
+            raise _checks.point_nonfinite(self, "point_jacobian", x, u, t)
         return self._split(B)
 
     def jacobians(self, u):
@@ -309,10 +418,7 @@ class Discretization:
         ``X`` (cost state) is zero.
         """
         if isinstance(u, Trajectory):
-            if u.x.shape != (self.N + 1, self.n_x) or u.u.shape != (self.N, self.n_u):
-                raise ValueError(f"u: a Trajectory of another grid (states {u.x.shape}, "
-                                 f"controls {u.u.shape}); this one has N = {self.N}")
-            tr = u
+            tr = self._trajectory_arg(u, "u")
         else:
             tr = self.trajectory(u)
         B = np.empty((self.N, self.n_x + self.n_u, self.n_x + 1))
@@ -323,15 +429,26 @@ class Discretization:
         if step >= 0:
             raise _checks.point_failure(self, "jacobians", tr.x[step], tr.u[step],
                                         float(self.t[step]), RuntimeError("jacobians"))
+        bad = np.flatnonzero(~np.all(np.isfinite(B), axis=(1, 2)))
+        if bad.size:
+            i = int(bad[0])
+            raise _checks.point_nonfinite(self, "jacobians", tr.x[i], tr.u[i],
+                                          float(self.t[i]), step=i)
         return self._split(B)
 
     def rk4_stages(self, tr: Trajectory, i: int):
         """Stage points ``Z`` (4, n), slopes ``K`` (4, n) and cost slopes ``Kc`` (4,) of the
         RK4 start-up step ``i`` of trajectory ``tr`` (bitwise those of the forward pass)."""
+        tr = self._trajectory_arg(tr)
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) \
+                or not 0 <= i < self.N:
+            raise ValueError(f"i must be a step index from 0 to N - 1 = {self.N - 1}, "
+                             f"got {i!r}")
+        i = int(i)
         n = self.n_x
         Z, Ks, Kc = np.empty((4, n)), np.empty((4, n)), np.empty(4)
         try:
-            K.rk4_stages(*self._args(), self.problem.params, tr.x[i].copy(), tr.u[i].copy(),
+            K.rk4_stages(*self._args(), 0, tr.x[i].copy(), tr.u[i].copy(),
                          float(self.t[i]), self.tau, tr.f[i].copy(), float(tr.fc[i]), Z, Ks, Kc)
         except Exception as exc:
             raise _checks.point_failure(self, "rk4_stages", tr.x[i], tr.u[i], float(self.t[i]),
@@ -340,14 +457,16 @@ class Discretization:
 
     def terminal_gradient(self, x) -> np.ndarray:
         """``dPhi/dx`` at ``x`` (eq. (35)), by the differences the adjoint uses."""
-        pr = self.problem
+        x = self._vector(x, self.n_x, "x")
         out = np.empty(self.n_x)
         mode = K.FORWARD if self._mode == K.FORWARD else K.CENTRAL
         try:
-            K.terminal_gradient(self._fns[4], self._fns[5], pr.final_weight, mode,
-                                np.ascontiguousarray(x, dtype=np.float64).copy(), pr.params, out)
+            K.terminal_gradient(self._fns[4], self._fns[5], self._p, self._wb, mode, 0, x, out)
         except Exception as exc:
-            raise _checks.point_failure(self, "terminal_gradient", x, None, pr.tf, exc) from exc
+            raise _checks.point_failure(self, "terminal_gradient", x, None,
+                                        self.problem.tf, exc) from exc
+        if not np.all(np.isfinite(out)):
+            raise _checks.point_nonfinite(self, "terminal_gradient", x, None, self.problem.tf)
         return out
 
     def __repr__(self):
@@ -357,13 +476,37 @@ class Discretization:
                 f"jacobian={self.jacobian!r}{threads}{rule}, {self.problem!r})")
 
 
-def control_array(u, rows: int, n_u: int, name: str = "u", what: str = "N") -> np.ndarray:
-    """``u`` as a C-contiguous float64 ``(rows, n_u)`` array (a flat vector is reshaped);
+def vector_array(v, size: int, name: str) -> np.ndarray:
+    """``v`` as a fresh writable C-contiguous float64 vector of length ``size``;
     ``TypeError``/``ValueError`` naming ``name`` on anything else or on NaN/inf."""
+    if isinstance(v, (str, bytes)) or v is None:
+        raise TypeError(f"{name} must be a float array of length {size}, got "
+                        f"{type(v).__name__}")
+    try:
+        arr = np.array(v, dtype=np.float64, copy=True, order="C")
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a float array of length {size}, got "
+                        f"{type(v).__name__}") from exc
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got NaN or inf entries")
+    return arr
+
+
+def control_array(u, rows: int, n_u: int, name: str = "u", what: str = "N") -> np.ndarray:
+    """``u`` as a C-contiguous float64 ``(rows, n_u)`` array (a flat vector is reshaped;
+    a read-only or non-contiguous one is copied); ``TypeError``/``ValueError`` naming
+    ``name`` on anything else or on NaN/inf."""
+    if isinstance(u, (str, bytes)) or u is None:
+        raise TypeError(f"{name} must be a float array of shape ({rows}, {n_u}), got "
+                        f"{type(u).__name__}")
     try:
         arr = np.ascontiguousarray(u, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be a float array of shape ({rows}, {n_u})") from exc
+    if not arr.flags.writeable:     # the kernels are compiled for writable arrays
+        arr = arr.copy()
     if arr.shape == (rows * n_u,):
         arr = arr.reshape(rows, n_u)
     if arr.shape != (rows, n_u):

@@ -111,14 +111,26 @@ class Problem:
     and ``u = 0.1, t = tf/2, tf``, with bounds checking, which must give finite
     values at ``t = 0``, the same output lengths everywhere, no out-of-range
     index and no write into ``x``, ``u`` or ``p``. The kernels check every output length
-    at every call and give the callables a private copy of ``p``.
+    at every call and give the callables copies of ``x``, ``u`` and ``p``; the path an
+    optimiser actually visits is verified by :meth:`bptt.Discretization.verify`.
+
+    check_derivatives : bool, default True
+        Compare each given derivative callable (``dynamics_jacobian``,
+        ``running_cost_gradient``, ``inequality_jacobian``, ``equality_jacobian``)
+        with central differences of the function it differentiates at the probe
+        points; a mismatch is a ValueError naming the callable, the entry and both
+        values. False skips this.
+
+    A Problem is immutable after construction (its arrays are read-only and its
+    attributes cannot be set): discretisations and the checks above rely on it.
+    Use :meth:`with_params` or :meth:`replace` for a changed problem.
     """
 
     def __init__(self, dynamics, x0, tf, n_u, running_cost=None, terminal_cost=None,
                  inequality=None, equality=None, final=None, inequality_weight=1e3,
                  equality_weight=1e3, final_weight=1e3, params=None,
                  dynamics_jacobian=None, running_cost_gradient=None, inequality_jacobian=None,
-                 equality_jacobian=None):
+                 equality_jacobian=None, check_derivatives=True):
         self.x0 = _as_finite_vector(x0, "x0")
         if self.x0.size == 0:
             raise ValueError("x0 must have at least one state, got an empty array")
@@ -169,6 +181,25 @@ class Problem:
         self.inequality_weight = _weights(inequality_weight, self.n_g, "inequality_weight")
         self.equality_weight = _weights(equality_weight, self.n_h, "equality_weight")
         self.final_weight = _weights(final_weight, self.n_b, "final_weight")
+        if not isinstance(check_derivatives, (bool, np.bool_)):
+            raise TypeError(f"check_derivatives must be True or False, got "
+                            f"{check_derivatives!r}")
+        if check_derivatives:
+            _checks.check_derivatives(self)
+        for name in ("x0", "params", "inequality_weight", "equality_weight", "final_weight"):
+            getattr(self, name).flags.writeable = False
+        self._frozen = True
+
+    def __setattr__(self, name, value):
+        if getattr(self, "_frozen", False):
+            raise AttributeError(
+                f"Problem is immutable (its callables were checked and discretisations read "
+                f"it): cannot set {name}; build a new Problem, e.g. problem.with_params(p) or "
+                f"problem.replace({name}=...)")
+        object.__setattr__(self, name, value)
+
+    def __delattr__(self, name):
+        raise AttributeError(f"Problem is immutable: cannot delete {name}")
 
     def functions(self):
         """The seven callables in kernel order, with package defaults for absent ones."""
@@ -191,13 +222,26 @@ class Problem:
                 pick(self.inequality_jacobian, sig.no_jacobian),
                 pick(self.equality_jacobian, sig.no_jacobian))
 
+    #: constructor arguments, in order, as stored attributes
+    _FIELDS = ("dynamics", "x0", "tf", "n_u", "running_cost", "terminal_cost", "inequality",
+               "equality", "final", "inequality_weight", "equality_weight", "final_weight",
+               "params", "dynamics_jacobian", "running_cost_gradient", "inequality_jacobian",
+               "equality_jacobian")
+
+    def replace(self, **changes) -> "Problem":
+        """A new, fully checked Problem with some constructor arguments changed, e.g.
+        ``problem.replace(tf=2.0, final_weight=1e4)``; the others are this problem's."""
+        unknown = set(changes) - set(self._FIELDS) - {"check_derivatives"}
+        if unknown:
+            raise TypeError(f"replace() got unknown Problem arguments {sorted(unknown)} "
+                            f"(known: {', '.join(self._FIELDS)}, check_derivatives)")
+        kw = {name: getattr(self, name) for name in self._FIELDS}
+        kw.update(changes)
+        return Problem(**kw)
+
     def with_params(self, params) -> "Problem":
         """A copy of this problem with other parameters (same callables and weights)."""
-        return Problem(self.dynamics, self.x0, self.tf, self.n_u, self.running_cost,
-                       self.terminal_cost, self.inequality, self.equality, self.final,
-                       self.inequality_weight, self.equality_weight, self.final_weight,
-                       params, self.dynamics_jacobian, self.running_cost_gradient,
-                       self.inequality_jacobian, self.equality_jacobian)
+        return self.replace(params=params)
 
     def __repr__(self):
         return (f"Problem(n_x={self.n_x}, n_u={self.n_u}, tf={self.tf}, n_g={self.n_g}, "
