@@ -108,7 +108,9 @@ def test_adjoint_analytic_on_nonlinear_matches_fd(k):
     assert max_rel(G, fd_gradient(d.cost, u)) <= 1e-6
     assert max_rel(d.gradient(u, method="paper"), G) <= 1e-10
     # the analytic callable is really what is used: a wrong one gives a wrong gradient
-    bad = bptt.discretize(make_nonlinear(dynamics_jacobian=nl_jacobian_time_frozen), N_GRAD,
+    # (the check at build time would reject it: skipped to see what the kernels use)
+    bad = bptt.discretize(make_nonlinear(dynamics_jacobian=nl_jacobian_time_frozen,
+                                         check_derivatives=False), N_GRAD,
                           order=k, jacobian="analytic")
     assert max_rel(bad.gradient(u), G) > 1e-3
 
@@ -300,7 +302,8 @@ def test_adjoint_with_exact_cost_row_matches_fd(k):
     assert max_rel(d.gradient(u, method="paper"), G) <= 1e-10
     # the callable is what is used: a wrong one gives a wrong gradient
     bad = bptt.discretize(make_nonlinear(**dict(NL_DERIVATIVES,
-                                                running_cost_gradient=nl_running_gradient_wrong)),
+                                                running_cost_gradient=nl_running_gradient_wrong,
+                                                check_derivatives=False)),
                           N_GRAD, order=k, jacobian="analytic")
     assert max_rel(bad.gradient(u), G) > 1e-3
 

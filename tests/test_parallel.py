@@ -167,8 +167,8 @@ def test_nonfinite_reported_at_the_step_the_serial_sweep_meets_first(threads):
     pr = make_nonlinear(dynamics_jacobian=jac_nan_in_window)
     d = bptt.discretize(pr, 40, order=2, jacobian="analytic", threads=min(threads, TWO))
     i = _last_step_in_window(d)
-    with pytest.raises(bptt.NonFiniteError, match=rf"^the adjoint became non-finite at step "
-                                                  rf"{i} "):
+    with pytest.raises(bptt.NonFiniteError, match=rf"^dynamics_jacobian returned a non-finite "
+                                                  rf"value .* at step {i} "):
         d.gradient(test_control(40))
 
 

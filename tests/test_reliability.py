@@ -257,7 +257,10 @@ def test_writes_into_arguments_found_when_built(kw, arg):
 
 def test_problem_arrays_protected_from_writes_in_the_kernels():
     pr = problem(dynamics=dyn_writes_p_late, params=[0.0])
-    d = bptt.discretize(pr, N)
+    with pytest.raises(ValueError, match=r"^dynamics writes into its argument p \(p\[0\] "
+                                         r"changed from 0 to 1 at step \d+ \(t = "):
+        bptt.discretize(pr, N).cost(U)          # the verification of the visited path
+    d = bptt.discretize(pr, N, check=False)
     J1, J2 = d.cost(U), d.cost(U)
     assert J1 == J2                                    # each kernel call gets its own p
     np.testing.assert_array_equal(pr.params, [0.0])
