@@ -134,9 +134,8 @@ def _guard(xc, x, uc, u, p, p0):
 
 
 @njit(inline="always")
-def _call4(fn, x, u, t, p, ws, chk):
-    """``fn(x, u, t, p)`` on fresh copies of ``x``, ``u`` (scratch ``ws = (xc, uc, p0)``)."""
-    xc, uc, p0 = ws
+def _call4(fn, x, u, t, p, xc, uc, p0, chk):
+    """``fn(x, u, t, p)`` on fresh copies of ``x``, ``u`` in the scratch ``xc, uc``."""
     _load(xc, x)
     _load(uc, u)
     out = fn(xc, uc, t, p)
@@ -146,9 +145,8 @@ def _call4(fn, x, u, t, p, ws, chk):
 
 
 @njit(inline="always")
-def _call2(fn, x, p, ws, chk):
+def _call2(fn, x, p, xc, uc, p0, chk):
     """``fn(x, p)`` on a fresh copy of ``x``."""
-    xc, uc, p0 = ws
     _load(xc, x)
     out = fn(xc, p)
     if chk:
@@ -158,23 +156,24 @@ def _call2(fn, x, p, ws, chk):
 
 @njit(inline="always")
 def _scratch(n, m, p0):
-    """Call scratch ``(xc, uc, p0)`` and the private copy of ``p`` for one kernel or worker."""
-    return (np.empty(n), np.empty(m), p0), p0.copy()
+    """Call scratch ``xc, uc``, the caller's ``p0`` and the private copy of ``p`` for one
+    kernel or worker."""
+    return np.empty(n), np.empty(m), p0, p0.copy()
 
 
 # ------------------------------------------------------------------ the running cost
 @njit(inline="always")
-def _running_part(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t):
+def _running_part(F0, g, h, p, wg, wh, parts, chk, xc, uc, p0, x, u, t):
     """The pieces ``parts`` (``PART_*`` flags) of the penalised running cost F of eq. (8)."""
-    val = _call4(F0, x, u, t, p, ws, chk) if parts & PART_F0 else 0.0
+    val = _call4(F0, x, u, t, p, xc, uc, p0, chk) if parts & PART_F0 else 0.0
     if wh.size and parts & PART_H:
-        hv = _call4(h, x, u, t, p, ws, chk)
+        hv = _call4(h, x, u, t, p, xc, uc, p0, chk)
         if hv.size != wh.size:
             raise CallableOutputError("equality returned an array of the wrong length")
         for k in range(hv.size):
             val += wh[k] * hv[k] * hv[k]
     if wg.size and parts & PART_G:
-        gv = _call4(g, x, u, t, p, ws, chk)
+        gv = _call4(g, x, u, t, p, xc, uc, p0, chk)
         if gv.size != wg.size:
             raise CallableOutputError("inequality returned an array of the wrong length")
         for k in range(gv.size):
@@ -185,35 +184,35 @@ def _running_part(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t):
 
 
 @njit(inline="always")
-def _running(F0, g, h, p, wg, wh, chk, ws, x, u, t):
+def _running(F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t):
     """Penalised running cost F of eq. (8)."""
-    return _running_part(F0, g, h, p, wg, wh, ALL_PARTS, chk, ws, x, u, t)
+    return _running_part(F0, g, h, p, wg, wh, ALL_PARTS, chk, xc, uc, p0, x, u, t)
 
 
 @njit(inline="always")
-def _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, out):
+def _slope(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, out):
     """Augmented slope f = [phi; F] of eq. (13); writes phi into ``out``, returns F."""
-    d = _call4(phi, x, u, t, p, ws, chk)
+    d = _call4(phi, x, u, t, p, xc, uc, p0, chk)
     if d.size != out.size:
         raise CallableOutputError("dynamics returned an array of the wrong length")
     for r in range(out.size):
         out[r] = d[r]
-    return _running(F0, g, h, p, wg, wh, chk, ws, x, u, t)
+    return _running(F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t)
 
 
 @njit
-def _slope_at(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, out):
+def _slope_at(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, out):
     """``_slope`` as a real call: a ``try`` block in a kernel catches exceptions of
     called functions, not of code inlined into it (numba 0.68)."""
-    return _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, out)
+    return _slope(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, out)
 
 
 @njit(inline="always")
-def _terminal(Phi0, b, p, wb, chk, ws, x):
+def _terminal(Phi0, b, p, wb, chk, xc, uc, p0, x):
     """Penalised terminal cost Phi of eq. (9)."""
-    val = _call2(Phi0, x, p, ws, chk)
+    val = _call2(Phi0, x, p, xc, uc, p0, chk)
     if wb.size:
-        bv = _call2(b, x, p, ws, chk)
+        bv = _call2(b, x, p, xc, uc, p0, chk)
         if bv.size != wb.size:
             raise CallableOutputError("final returned an array of the wrong length")
         for k in range(bv.size):
@@ -230,7 +229,7 @@ def _all_finite(v):
 
 
 @njit
-def _rk4_stages(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, tau, f1, fc1, Z, K, Kc):
+def _rk4_stages(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, tau, f1, fc1, Z, K, Kc):
     """Stage points ``Z[s]`` and stage slopes ``K[s], Kc[s]`` of one classical RK4 step.
 
     Stage 1 is the already known slope ``f1, fc1`` at ``x``. Shared by the
@@ -246,7 +245,7 @@ def _rk4_stages(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, tau, f1, fc1, Z, K, 
         c = half if s < 3 else tau
         for r in range(n):
             Z[s, r] = x[r] + c * K[s - 1, r]
-        Kc[s] = _slope(phi, F0, g, h, p, wg, wh, chk, ws, Z[s], u, t + c, K[s])
+        Kc[s] = _slope(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, Z[s], u, t + c, K[s])
 
 
 @njit(int64(*_FNS, VEC, VEC, VEC, int64, VEC, MAT, float64, VEC, VEC, MAT, VEC, MAT, VEC),
@@ -268,21 +267,21 @@ def forward(phi, F0, g, h, p, wg, wh, chk, x0, U, tau, a, q, Xs, C, Fs, Fc):
     Z = np.empty((4, n))
     K = np.empty((4, n))
     Kc = np.empty(4)
-    ws, p = _scratch(n, U.shape[1], p)
+    xc, uc, p0, p = _scratch(n, U.shape[1], p)
     quad = q.size > 0
     Xs[0] = x0
     C[0] = 0.0
     for i in range(N):
         t = i * tau
         try:
-            Fc[i] = _slope_at(phi, F0, g, h, p, wg, wh, chk, ws, Xs[i], U[i], t, Fs[i])
+            Fc[i] = _slope_at(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, Xs[i], U[i], t, Fs[i])
         except Exception:  # any exception: the caller replays step i
             return failed_at(i)
         if not (_all_finite(Fs[i]) and np.isfinite(Fc[i])):
             return i
         if i < k - 1:
             try:
-                _rk4_stages(phi, F0, g, h, p, wg, wh, chk, ws, Xs[i], U[i], t, tau, Fs[i],
+                _rk4_stages(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, Xs[i], U[i], t, tau, Fs[i],
                             Fc[i], Z, K, Kc)
             except Exception:
                 return failed_at(i)
@@ -312,15 +311,15 @@ def forward(phi, F0, g, h, p, wg, wh, chk, x0, U, tau, a, q, Xs, C, Fs, Fc):
 @njit(float64(*_TERM, VEC, VEC, int64, VEC), cache=True)
 def terminal(Phi0, b, p, wb, chk, x):
     """Penalised terminal cost Phi(x(N)), eq. (9)."""
-    ws, pw = _scratch(x.size, 0, p)
-    return _terminal(Phi0, b, pw, wb, chk, ws, x)
+    xc, uc, p0, pw = _scratch(x.size, 0, p)
+    return _terminal(Phi0, b, pw, wb, chk, xc, uc, p0, x)
 
 
 @njit
-def _terminal_gradient(Phi0, b, p, wb, mode, chk, ws, x, out):
+def _terminal_gradient(Phi0, b, p, wb, mode, chk, xc, uc, p0, x, out):
     """``dPhi/dx`` at ``x`` by finite differences (central unless mode is FORWARD);
     writes ``out`` and returns Phi(x): the first block of eq. (35)."""
-    base = _terminal(Phi0, b, p, wb, chk, ws, x)
+    base = _terminal(Phi0, b, p, wb, chk, xc, uc, p0, x)
     xw = x.copy()
     for j in range(x.size):
         v0 = xw[j]
@@ -328,15 +327,15 @@ def _terminal_gradient(Phi0, b, p, wb, mode, chk, ws, x, out):
         if mode == FORWARD:
             xw[j] = v0 + H_FORWARD * scale
             hp = xw[j] - v0
-            fp = _terminal(Phi0, b, p, wb, chk, ws, xw)
+            fp = _terminal(Phi0, b, p, wb, chk, xc, uc, p0, xw)
             out[j] = (fp - base) / hp
         else:
             xw[j] = v0 + H_CENTRAL * scale
             hp = xw[j] - v0
-            fp = _terminal(Phi0, b, p, wb, chk, ws, xw)
+            fp = _terminal(Phi0, b, p, wb, chk, xc, uc, p0, xw)
             xw[j] = v0 - H_CENTRAL * scale
             hm = v0 - xw[j]
-            fm = _terminal(Phi0, b, p, wb, chk, ws, xw)
+            fm = _terminal(Phi0, b, p, wb, chk, xc, uc, p0, xw)
             out[j] = (fp - fm) / (hp + hm)
         xw[j] = v0
     return base
@@ -345,12 +344,12 @@ def _terminal_gradient(Phi0, b, p, wb, mode, chk, ws, x, out):
 @njit(float64(*_TERM, VEC, VEC, int64, int64, VEC, VEC), cache=True)
 def terminal_gradient(Phi0, b, p, wb, mode, chk, x, out):
     """``dPhi/dx`` at ``x`` (eq. (35)), see :func:`_terminal_gradient`."""
-    ws, pw = _scratch(x.size, 0, p)
-    return _terminal_gradient(Phi0, b, pw, wb, mode, chk, ws, x, out)
+    xc, uc, p0, pw = _scratch(x.size, 0, p)
+    return _terminal_gradient(Phi0, b, pw, wb, mode, chk, xc, uc, p0, x, out)
 
 
 @njit(inline="always")
-def _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, ws, x, u, t, fb, fcb, j, col, tmp):
+def _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, xc, uc, p0, x, u, t, fb, fcb, j, col, tmp):
     """Column ``j`` of the augmented Jacobian ``[X U]`` (eq. (36)) by forward or central
     differences of the augmented slope (13); writes ``col``, returns the cost-row entry.
 
@@ -367,7 +366,7 @@ def _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, ws, x, u, t, fb, fcb, j, col
     if mode == FORWARD:
         v[jj] = v0 + H_FORWARD * scale
         hh = v[jj] - v0
-        fc = _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, tmp)
+        fc = _slope(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, tmp)
         v[jj] = v0
         for r in range(n):
             col[r] = (tmp[r] - fb[r]) / hh
@@ -375,10 +374,10 @@ def _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, ws, x, u, t, fb, fcb, j, col
     hc = H_CENTRAL * scale
     v[jj] = v0 + hc
     hp = v[jj] - v0
-    fcp = _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, tmp)
+    fcp = _slope(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, tmp)
     v[jj] = v0 - hc
     hm = v0 - v[jj]
-    fcm = _slope(phi, F0, g, h, p, wg, wh, chk, ws, x, u, t, col)
+    fcm = _slope(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, col)
     v[jj] = v0
     for r in range(n):
         col[r] = (tmp[r] - col[r]) / (hp + hm)
@@ -386,7 +385,7 @@ def _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, ws, x, u, t, fb, fcb, j, col
 
 
 @njit(inline="always")
-def _fd_cost_entry(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t, j):
+def _fd_cost_entry(F0, g, h, p, wg, wh, parts, chk, xc, uc, p0, x, u, t, j):
     """Central difference of the pieces ``parts`` of F (eq. (8)) with respect to
     ``z_j``, ``z = [x; u]``; ``x``, ``u`` are perturbed in place and restored exactly."""
     n = x.size
@@ -396,24 +395,24 @@ def _fd_cost_entry(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t, j):
     hc = H_CENTRAL * max(1.0, abs(v0))
     v[jj] = v0 + hc
     hp = v[jj] - v0
-    fcp = _running_part(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t)
+    fcp = _running_part(F0, g, h, p, wg, wh, parts, chk, xc, uc, p0, x, u, t)
     v[jj] = v0 - hc
     hm = v0 - v[jj]
-    fcm = _running_part(F0, g, h, p, wg, wh, parts, chk, ws, x, u, t)
+    fcm = _running_part(F0, g, h, p, wg, wh, parts, chk, xc, uc, p0, x, u, t)
     v[jj] = v0
     return (fcp - fcm) / (hp + hm)
 
 
 @njit(inline="always")
-def _penalty_row(c, dc, p, w, one_sided, chk, ws, x, u, t, B, n):
+def _penalty_row(c, dc, p, w, one_sided, chk, xc, uc, p0, x, u, t, B, n):
     """Adds the exact gradient of ``sum_k w_k c_k^2`` (``one_sided``: times H+(c_k),
     eq. (10)), ``2 w_k c_k dc_k/dz``, into the cost row ``B[:, n]``."""
-    cv = _call4(c, x, u, t, p, ws, chk)
+    cv = _call4(c, x, u, t, p, xc, uc, p0, chk)
     if cv.size != w.size:
         if one_sided:
             raise CallableOutputError("inequality returned an array of the wrong length")
         raise CallableOutputError("equality returned an array of the wrong length")
-    J = _call4(dc, x, u, t, p, ws, chk)
+    J = _call4(dc, x, u, t, p, xc, uc, p0, chk)
     if J.shape[0] != w.size or J.shape[1] != B.shape[0]:
         if one_sided:
             raise CallableOutputError("inequality_jacobian returned an array of the wrong shape")
@@ -428,12 +427,11 @@ def _penalty_row(c, dc, p, w, one_sided, chk, ws, x, u, t, B, n):
 
 # explicit signatures on the shared pieces below: one compilation each (callers passing
 # integer constants would otherwise get their own literal-typed copies)
-_WS = types.UniTuple(VEC, 3)
 
 
-@njit(types.void(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, int64, _WS, VEC, VEC,
+@njit(types.void(*_FNS, *_DERIVS, VEC, VEC, VEC, int64, int64, int64, int64, VEC, VEC, VEC, VEC, VEC,
                  float64, VEC, float64, MAT, VEC, VEC), cache=True)
-def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, ws,
+def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, chk, xc, uc, p0,
                    x, u, t, fb, fcb, B, col, tmp):
     """The augmented basic Jacobian ``[X U]`` of eq. (36) at one point, by columns into ``B``.
 
@@ -449,19 +447,19 @@ def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd,
     nv = n + u.size
     if mode != ANALYTIC:
         for j in range(nv):
-            B[j, n] = _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, ws, x, u, t, fb, fcb, j,
+            B[j, n] = _fd_column(phi, F0, g, h, p, wg, wh, mode, chk, xc, uc, p0, x, u, t, fb, fcb, j,
                                  col, tmp)
             for r in range(n):
                 B[j, r] = col[r]
         return
-    jac = _call4(dphi, x, u, t, p, ws, chk)
+    jac = _call4(dphi, x, u, t, p, xc, uc, p0, chk)
     if jac.shape[0] != n or jac.shape[1] != nv:
         raise CallableOutputError("dynamics_jacobian returned an array of the wrong shape")
     for j in range(nv):
         for r in range(n):
             B[j, r] = jac[r, j]
     if exact & PART_F0:
-        d = _call4(dF0, x, u, t, p, ws, chk)
+        d = _call4(dF0, x, u, t, p, xc, uc, p0, chk)
         if d.size != nv:
             raise CallableOutputError("running_cost_gradient returned an array of the wrong "
                                       "length")
@@ -471,12 +469,12 @@ def _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd,
         for j in range(nv):
             B[j, n] = 0.0
     if wh.size and exact & PART_H:
-        _penalty_row(h, dh, p, wh, False, chk, ws, x, u, t, B, n)
+        _penalty_row(h, dh, p, wh, False, chk, xc, uc, p0, x, u, t, B, n)
     if wg.size and exact & PART_G:
-        _penalty_row(g, dg, p, wg, True, chk, ws, x, u, t, B, n)
+        _penalty_row(g, dg, p, wg, True, chk, xc, uc, p0, x, u, t, B, n)
     if fd:
         for j in range(nv):
-            e = _fd_cost_entry(F0, g, h, p, wg, wh, fd, chk, ws, x, u, t, j)
+            e = _fd_cost_entry(F0, g, h, p, wg, wh, fd, chk, xc, uc, p0, x, u, t, j)
             # nothing exact: the difference itself (bitwise, not 0.0 + e)
             B[j, n] = e if exact == 0 else B[j, n] + e
 
@@ -505,7 +503,7 @@ def _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd,
         return
     n = Xs.shape[1]
     m = U.shape[1]
-    ws, pw = _scratch(n, m, p)
+    xc, uc, p0, pw = _scratch(n, m, p)
     xw = np.empty(n)
     uw = np.empty(m)
     col = np.empty(n)
@@ -516,7 +514,7 @@ def _columns_range(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd,
         status[l - l0] = 0
         try:
             _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, pw, wg, wh, mode, exact, fd, chk,
-                           ws, xw, uw, l * tau, Fs[l], Fc[l], B[l - l0], col, tmp)
+                           xc, uc, p0, xw, uw, l * tau, Fs[l], Fc[l], B[l - l0], col, tmp)
         except Exception:  # the caller replays step l
             status[l - l0] = 1
 
@@ -558,7 +556,7 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exac
     n = Xs.shape[1]
     k = a.size
     p0 = p
-    ws, p = _scratch(n, m, p0)
+    xc, uc, p0, p = _scratch(n, m, p0)
     tmode = FORWARD if mode == FORWARD else CENTRAL
     try:
         terminal_gradient(Phi0, b, p0, wb, tmode, chk, Xs[N], Lam[N])
@@ -617,7 +615,7 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exac
                 uw[:] = U[l]
                 lamn = Lam[l + 1]
                 try:
-                    _rk4_stages(phi, F0, g, h, p, wg, wh, chk, ws, Xs[l], uw, t, tau, Fs[l],
+                    _rk4_stages(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, Xs[l], uw, t, tau, Fs[l],
                                 Fc[l], Z, K, Kc)
                     for r in range(n):
                         kb[3, r] = w6 * lamn[r]
@@ -627,7 +625,7 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exac
                         zb[:] = 0.0
                         xw[:] = Z[s]
                         _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode,
-                                       exact, fd, chk, ws, xw, uw, ts, K[s], Kc[s], Bs, col,
+                                       exact, fd, chk, xc, uc, p0, xw, uw, ts, K[s], Kc[s], Bs, col,
                                        tmp)
                         _accumulate(Bs, kb[s], kbc[s], zb, gu)
                         for r in range(n):
@@ -678,8 +676,8 @@ def point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, 
     """Basic Jacobians at one point by columns, ``B`` (n + m, n + 1) as in :func:`adjoint`
     (bitwise the columns the sweep uses), for the teaching recursion (28)–(32)."""
     n = x.size
-    ws, pw = _scratch(n, u.size, p)
-    _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, pw, wg, wh, mode, exact, fd, chk, ws,
+    xc, uc, p0, pw = _scratch(n, u.size, p)
+    _point_columns(phi, F0, g, h, dphi, dF0, dg, dh, pw, wg, wh, mode, exact, fd, chk, xc, uc, p0,
                    x.copy(), u.copy(), t, fb, fcb, B, np.empty(n), np.empty(n))
     return 0
 
@@ -688,6 +686,6 @@ def point_columns(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, fd, 
             VEC), cache=True)
 def rk4_stages(phi, F0, g, h, p, wg, wh, chk, x, u, t, tau, f1, fc1, Z, K, Kc):
     """Stage points and slopes of one start-up RK4 step (for the teaching recursion)."""
-    ws, pw = _scratch(x.size, u.size, p)
-    _rk4_stages(phi, F0, g, h, pw, wg, wh, chk, ws, x, u, t, tau, f1, fc1, Z, K, Kc)
+    xc, uc, p0, pw = _scratch(x.size, u.size, p)
+    _rk4_stages(phi, F0, g, h, pw, wg, wh, chk, xc, uc, p0, x, u, t, tau, f1, fc1, Z, K, Kc)
     return 0

@@ -209,7 +209,8 @@ def _sq_terminal(x, p):
 
 
 def test_status_no_progress_with_a_wrong_gradient():
-    pr = bptt.Problem(_lin, [0.0], 1.0, 1, terminal_cost=_sq_terminal, dynamics_jacobian=_wrong_jac)
+    pr = bptt.Problem(_lin, [0.0], 1.0, 1, terminal_cost=_sq_terminal, dynamics_jacobian=_wrong_jac,
+                      check_derivatives=False)    # wrong on purpose
     d = bptt.discretize(pr, 20, jacobian="analytic")
     r = bptt.minimize(d, np.zeros((20, 1)), max_iter=400)
     assert r.status == "no_progress" and not r.success and "no decrease" in r.message
