@@ -1,12 +1,17 @@
 """Manoeuvre definitions of Sec. V.B and the paper runner's bookkeeping."""
 
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
+from numba import njit
 
 import bptt
 from bptt import vehicle
-from bptt.study.paper import claims
+from bptt.study.manoeuvres import Manoeuvre
 from bptt.study.manoeuvres import lane_change as M
+from bptt.study.paper import claims
+from bptt.vehicle import IR, params_end
 from bptt.vehicle import layout as L
 
 TF, TAU = 1.5, 0.003
@@ -274,3 +279,79 @@ def test_setting_without_driver_lag_is_the_papers_driver():
     assert np.allclose(df[False], 2.0, rtol=1e-12)
     i = np.arange(NC)
     assert np.allclose(df[True], 2.0 * (1 - (1 - TC / man.T_steer) ** i), rtol=1e-10, atol=1e-12)
+
+
+# -- the manoeuvre protocol, proved on a manoeuvre that is not the paper's: a steady turn.
+#    Everything a new manoeuvre needs is in this block (in the package it would be one
+#    module of bptt/study/manoeuvres/ and one row of bptt.study.case.CASES).
+@njit(cache=True)
+def _turn_cost(x, u, t, p):
+    o = params_end(p)
+    e = x[IR] - p[o]
+    return p[o + 1] * e * e + p[o + 2] * (u[0] * u[0] + u[1] * u[1])
+
+
+@njit(cache=True)
+def _turn_cost_gradient(x, u, t, p):
+    o = params_end(p)
+    d = np.zeros(x.size + 2)
+    d[IR] = 2.0 * p[o + 1] * (x[IR] - p[o])
+    d[x.size] = 2.0 * p[o + 2] * u[0]
+    d[x.size + 1] = 2.0 * p[o + 2] * u[1]
+    return d
+
+
+@dataclass(frozen=True)
+class SteadyTurn(Manoeuvre):
+    """Hold the yaw rate U0 / radius (a constant-radius turn) with little effort."""
+    U0: float = 22.0
+    radius: float = 80.0
+    K_r: float = 10.0
+    R_u: float = 1e-4
+
+    @property
+    def tasks(self):
+        return ("turn",)
+
+    def reference(self, t):
+        t = np.asarray(t, float)
+        a = self.U0 * t / self.radius
+        return self.radius * np.sin(a), self.radius * (1.0 - np.cos(a))
+
+    def block(self, tf, t_ref=None, X_ref=None, Y_ref=None):
+        return np.array([self.U0 / self.radius, self.K_r, self.R_u])
+
+    def running_cost(self, task, lag=False):
+        self.check_task(task)
+        return _turn_cost, _turn_cost_gradient
+
+
+def test_a_new_manoeuvre_through_the_protocol_and_a_case_row():
+    from bptt.study.case import Case, Setting
+    case = Case("turn", "steady turn", "driver", 1.0, "turn", manoeuvre=SteadyTurn(),
+                description="ideal driver holds r = U0 / R")
+    s = Setting(driver_lag=False)                # the turn poses no steering lag
+    with pytest.raises(ValueError, match="driver_lag"):
+        case.build(Setting())
+    with pytest.raises(ValueError, match="task"):
+        Case("bad", "x", "driver", 1.0, "tracking", manoeuvre=SteadyTurn())
+    d = case.build(s)
+    assert d.problem.running_cost is _turn_cost and d.problem.inequality is None
+    # the exact gradient (BPTT over the protocol's pieces) against central differences
+    rng = np.random.default_rng(3)
+    u = 0.3 * rng.standard_normal((d.N, 2))
+    G = d.gradient(u)
+    h = 1e-6
+    # the largest entries of each control, and one early and one late
+    picks = [tuple(np.unravel_index(np.argmax(np.abs(G[:, j])), (d.N,))) + (j,) for j in (0, 1)]
+    for (i, j) in picks + [(5, 0), (1500, 1)]:
+        up, um = u.copy(), u.copy()
+        up[i, j] += h
+        um[i, j] -= h
+        fd = (d.cost(up) - d.cost(um)) / (2 * h)
+        # central differences of a cost of order 1 carry ~1e-10 / h of rounding noise
+        assert abs(G[i, j] - fd) <= 1e-5 * abs(fd) + 1e-3 * np.abs(G).max(), (i, j, G[i, j], fd)
+    res = bptt.minimize(d, np.zeros((d.N, 2)), method="l-bfgs-b", max_iter=40)
+    assert res.cost < 0.05 * res.history["cost"][0]
+    r = res.states[:, IR]
+    assert abs(np.mean(r[d.N // 2:]) - 22.0 / 80.0) < 0.02 * 22.0 / 80.0

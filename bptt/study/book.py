@@ -11,7 +11,8 @@ import numpy as np
 
 from ..differences import fd_gradient, fd_jacobian, max_rel
 
-__all__ = ["fd_gradient", "fd_jacobian", "best_constant_eta", "max_rel", "quadratic_hessian"]
+__all__ = ["fd_gradient", "fd_jacobian", "best_constant_eta", "max_rel", "quadratic_hessian",
+           "reach"]
 
 
 def best_constant_eta(disc, u0, trial_iter: int = 15, max_trials: int = 8):
@@ -55,3 +56,14 @@ def quadratic_hessian(disc):
     H = np.column_stack([disc.gradient(np.eye(N)[j][:, None])[:, 0] - g0 for j in range(N)])
     return 0.5 * (H + H.T), g0
 
+
+def reach(cost, times, J_best, rel, iterations=None):
+    """``(iteration, time)`` of the first iterate whose cost is within ``rel`` of ``J_best``,
+    ``J <= J_best + rel |J_best|`` (relative to ``|J_best|``, so negative costs too), or
+    ``(None, None)``. ``iterations``: the solver's count per entry (default: the index)."""
+    J = np.asarray(cost, float)
+    hit = np.flatnonzero(J <= J_best + rel * abs(J_best))
+    if not hit.size:
+        return None, None
+    k = hit[0]
+    return int(k if iterations is None else np.asarray(iterations)[k]), float(np.asarray(times)[k])

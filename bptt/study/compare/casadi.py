@@ -512,9 +512,9 @@ def study(name, N=None, ipopt=IPOPT_ALL, bptt_methods=BPTT_METHODS, rtol=1e-6, m
 
 def reach(tr, J_best, rel):
     """``(iterations, seconds)`` of the first iterate of trace ``tr`` within ``rel`` of
-    ``J_best`` (relative), or ``(None, None)``."""
-    k, t = _first_hit(tr["cost"], tr["time"], J_best + rel * abs(J_best))
-    return (None, None) if k is None else (int(tr["iteration"][k]), float(t))
+    ``J_best`` (:func:`bptt.study.book.reach`), or ``(None, None)``."""
+    from ..book import reach as first_within
+    return first_within(tr["cost"], tr["time"], J_best, rel, tr["iteration"])
 
 
 def table_rows(st, rels=(1e-3, 1e-6)):
@@ -618,7 +618,7 @@ def vehicle_study(budget=None, rel=5e-3, best_known=None, fig2_base=None, thread
         d = build(s, act, mu, "tracking", df, ref)
         d.threads = threads
         params[case] = d.problem.params
-        u0 = np.zeros((N, 2))
+        u0 = np.zeros((N, d.n_u))
         for meth in budget:                       # warm numba
             trace_bptt(d, u0, meth, max_iter=1)
         runs = {_LABEL[m]: trace_bptt(d, u0, m, max_iter=it) for m, it in budget.items()}

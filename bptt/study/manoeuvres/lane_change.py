@@ -1,9 +1,15 @@
-"""Manoeuvres of Sec. V.B: double-lane-change reference, tracking and roll costs, corridor.
+"""The manoeuvre of Sec. V.B: double-lane-change reference, tracking and roll costs, corridor.
 
 Everything here is a problem *definition* for the vehicle model: running
 costs, constraints and final conditions as numba callables with the package's
-signatures, and :func:`vehicle_problem` which assembles a
-:class:`bptt.Problem`. No optimiser code lives here.
+signatures, handed out through the manoeuvre protocol
+(:class:`~bptt.study.manoeuvres.base.Manoeuvre`), which assembles the
+:class:`bptt.Problem` (:func:`vehicle_problem`). No optimiser code lives here.
+
+The four running costs (two tasks, with or without the driver's steering lag) and
+their four gradients are written out by hand rather than composed at run time: a
+jitted closure over jitted functions cannot be cached by numba, and each would then
+compile anew in every process.
 
 Parameter layout. The vehicle's parameter array ends with its front-steer
 samples (``bptt.vehicle.params_end(p)``); the manoeuvre block :data:`BLOCK`
@@ -12,7 +18,7 @@ is appended after them, declared once below (``BLOCK.table()`` prints it).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -21,6 +27,7 @@ from ... import vehicle
 from ...layout import ParamLayout
 from ...problem import Problem
 from ...vehicle import IPHI, IX, IY, ground_velocity10, jac10, params_end, rhs10
+from .base import Manoeuvre
 
 __all__ = ["DoubleLaneChange", "reference_Y", "tracking_cost", "roll_cost",
            "control_bounds", "corridor_and_bounds", "exit_conditions", "vehicle_problem",
@@ -57,8 +64,10 @@ M_REF = BLOCK.size   # X_R samples, then Y_R samples (linear interpolation in t)
 
 
 @dataclass(frozen=True)
-class DoubleLaneChange:
-    """Reference (41)–(42) and the weights of the paper's two tasks.
+class DoubleLaneChange(Manoeuvre):
+    """Reference (41)–(42) and the weights of the paper's two tasks: ``"tracking"``,
+    cost (40) with the control bounds, and ``"roll"``, cost (43) with the corridor (44),
+    the exit conditions (45) and the control bounds.
 
     Defaults and why:
 
@@ -107,6 +116,14 @@ class DoubleLaneChange:
     T_steer: float = 0.05
     R_rate: float = 1e-5
 
+    @property
+    def tasks(self):
+        return ("tracking", "roll")
+
+    def for_actuators(self, actuators):
+        # the driver's control is the front road-wheel angle: allow more than a rear steer
+        return self.replace(u0_max=10.0) if actuators == "driver" else self
+
     def __post_init__(self):
         for name in ("U0", "sigma", "epsilon", "u0_max", "u1_max", "T_steer"):
             v = getattr(self, name)
@@ -118,9 +135,6 @@ class DoubleLaneChange:
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite float >= 0, got {v!r}")
 
-    def replace(self, **changes) -> "DoubleLaneChange":
-        return DoubleLaneChange(**{**asdict(self), **changes})
-
     def Y_R(self, X):
         """Super-Gaussian lateral reference (42) at longitudinal position(s) ``X``."""
         return self.Y_max * np.exp(-np.abs((np.asarray(X) - self.X0) / self.sigma) ** self.epsilon)
@@ -129,6 +143,40 @@ class DoubleLaneChange:
         """``(X_R(t), Y_R(X_R(t)))`` of eqs. (41)–(42)."""
         XR = self.U0 * np.asarray(t, dtype=float)
         return XR, self.Y_R(XR)
+
+    @property
+    def t_split(self):
+        """The centre of the manoeuvre, ``X0 / U0``: the first lane change, then the return."""
+        return self.X0 / self.U0
+
+    def block(self, tf, t_ref=None, X_ref=None, Y_ref=None):
+        """:func:`manoeuvre_block`; the reference (41)–(42) on a 1 ms grid by default."""
+        if t_ref is None:
+            t_ref = np.linspace(0.0, tf, int(round(tf / 1e-3)) + 1)
+            X_ref, Y_ref = self.reference(t_ref)
+        return manoeuvre_block(self, t_ref, X_ref, Y_ref)
+
+    def running_cost(self, task, lag=False):
+        return {("tracking", False): (tracking_cost, tracking_cost_gradient),
+                ("tracking", True): (driver_tracking_cost, driver_tracking_cost_gradient),
+                ("roll", False): (roll_cost, roll_cost_gradient),
+                ("roll", True): (driver_roll_cost, driver_roll_cost_gradient)}[
+                    self.check_task(task), bool(lag)]
+
+    def constraints(self, task):
+        if self.check_task(task) == "tracking":
+            return control_bounds, control_bounds_jacobian, self.bound_weight
+        w = np.array([self.corridor_weight] * 2 + [self.bound_weight] * 4)
+        return corridor_and_bounds, corridor_and_bounds_jacobian, w
+
+    def final(self, task, exit=True):
+        if self.check_task(task) == "roll" and exit:
+            return exit_conditions, self.exit_weight
+        return None, 0.0
+
+    def lagged(self, dynamics):
+        # the driver steers through a first-order lag: one state appended
+        return (driver_rhs, driver_jac, 1) if dynamics is driver_rhs else None
 
 
 def manoeuvre_block(m: DoubleLaneChange, t_ref, X_ref, Y_ref) -> np.ndarray:
@@ -400,7 +448,7 @@ def corridor_and_bounds_jacobian(x, u, t, p):
 def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: DoubleLaneChange,
                     task: str = "tracking", t_ref=None, X_ref=None, Y_ref=None,
                     exit: bool = True, exact: bool = True) -> Problem:
-    """Assemble a :class:`Problem` for the vehicle.
+    """Assemble a :class:`Problem` for the vehicle (:meth:`Manoeuvre.problem`).
 
     ``dynamics``: :func:`bptt.vehicle.rhs10` (exact Jacobian ``jac10`` attached), or
     :func:`driver_rhs` for the driver with a steering lag (state ``IS`` appended to
@@ -414,38 +462,5 @@ def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: Dou
     dynamics' Jacobian, the running cost's gradient and the constraints' Jacobian);
     False for finite differences only (nothing more to compile).
     """
-    if task not in ("tracking", "roll"):
-        raise ValueError(f'task must be "tracking" or "roll", got {task!r}')
-    vp = np.ascontiguousarray(vehicle_params, dtype=np.float64)
-    if vp.ndim != 1 or vp.size < vehicle.layout.P_DF0 or vp.size != params_end(vp):
-        raise ValueError("vehicle_params must be a bare vehicle parameter array "
-                         "(bptt.vehicle.make_params / VehicleParams.to_array), got length "
-                         f"{vp.size}")
-    if t_ref is None:
-        t_ref = np.linspace(0.0, tf, int(round(tf / 1e-3)) + 1)
-        X_ref, Y_ref = manoeuvre.reference(t_ref)
-    p = np.concatenate([vp, manoeuvre_block(manoeuvre, t_ref, X_ref, Y_ref)])
-    lag = dynamics is driver_rhs
-    if lag:
-        x0 = np.concatenate([np.asarray(x0, float), [0.0]])
-    jac = driver_jac if lag else (jac10 if dynamics is rhs10 else None)
-    if not exact:       # finite differences only: no derivative callables to compile
-        jac = None
-    if task == "tracking":
-        return Problem(dynamics, x0, tf, 2,
-                       running_cost=driver_tracking_cost if lag else tracking_cost,
-                       inequality=control_bounds, inequality_weight=manoeuvre.bound_weight,
-                       params=p, dynamics_jacobian=jac,
-                       running_cost_gradient=(None if not exact else
-                                              driver_tracking_cost_gradient if lag
-                                              else tracking_cost_gradient),
-                       inequality_jacobian=control_bounds_jacobian if exact else None)
-    w = np.array([manoeuvre.corridor_weight] * 2 + [manoeuvre.bound_weight] * 4)
-    return Problem(dynamics, x0, tf, 2, running_cost=driver_roll_cost if lag else roll_cost,
-                   inequality=corridor_and_bounds, inequality_weight=w,
-                   final=exit_conditions if exit else None,
-                   final_weight=manoeuvre.exit_weight if exit else 0.0, params=p,
-                   dynamics_jacobian=jac,
-                   running_cost_gradient=(None if not exact else
-                                          driver_roll_cost_gradient if lag else roll_cost_gradient),
-                   inequality_jacobian=corridor_and_bounds_jacobian if exact else None)
+    return manoeuvre.problem(dynamics, x0, tf, vehicle_params, task, t_ref, X_ref, Y_ref,
+                             exit=exit, exact=exact)

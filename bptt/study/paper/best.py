@@ -20,46 +20,44 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 
 import numpy as np
 
 from ...controls import coarse_to_fine
 from ...optimize import minimize
-from ..case import CASES, N, TAU, Setting, build, record
+from .. import store
+from ..case import CASES, MANOEUVRE, N, OPTIMISED, TAU, Setting, build, record
+from ..cli import count, output_dir
 from .claims import metrics
-from .runner import add_best_known, load, steer_rate
+from .runner import add_best_known, steer_rate
 
-__all__ = ["study", "speed", "coarse_study", "formulation_study", "reach", "main"]
-
-
-#: the optimised cases, in the order the runner solves them
-CASE_NAMES = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7")
+__all__ = ["study", "speed", "coarse_study", "formulation_study", "main"]
 
 
-def _problems(results, recs, names=CASE_NAMES):
-    """``(name, source of the steering, Discretization)`` of the stored converged cases
-    ``names``, rebuilt as :func:`bptt.study.paper.runner.run` built them."""
+def _problems(results, recs, names=None):
+    """``(case, Discretization)`` of the stored converged cases ``names`` (default: all of
+    :data:`~bptt.study.case.CASES`), rebuilt as :func:`bptt.study.paper.runner.run`
+    built them (steering and reference from the stored records of the cases named)."""
     st = results["setting"]
     s = Setting(iterations=st["iterations"], beta_max=st["beta_max"])
-    df1 = recs["fig1"]["delta_f"][:N].copy()
-    ref1 = {k: recs["fig1_reached"][k] for k in ("t", "X", "Y")}
-    for name in names:
-        _, act, mu, task, src, _ = CASES[name]
-        df = df1 if src == "fig1" else None
-        ref = ref1 if (task == "tracking" and src == "fig1") else None
-        yield name, src, build(s, act, mu, task, df, ref, exit=name != "fig7")
+    for name in CASES if names is None else names:
+        c = CASES[name]
+        df = None if c.steering == OPTIMISED else recs[c.steering]["delta_f"][:N].copy()
+        ref = (None if c.reference == MANOEUVRE else
+               {k: recs[c.reference + "_reached"][k] for k in ("t", "X", "Y")})
+        yield c, c.build(s, df, ref)
 
 
 def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, cases=None, log=print):
     """Try to beat every converged case (or those named in ``cases``); entries of other
     cases already in ``best_known.json`` are kept."""
-    results, recs = load(out)
-    path = os.path.join(out, "best_known.json")
+    st = store.open_store(out)
+    results, recs = store.load(out)
     best = {"runs": {"lbfgs_iter": lbfgs_iter, "ilqr_iter": ilqr_iter, "dy_iter": dy_iter},
             "cases": {}}
-    for name, src, disc in _problems(results, recs, CASE_NAMES if cases is None else cases):
+    for c, disc in _problems(results, recs, cases):
+        name = c.name
         u = np.ascontiguousarray(recs[name]["u"], float)
         start = float(disc.cost(u))
         stored = results["cases"][name]["final_cost"]
@@ -85,25 +83,12 @@ def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, cases=None,
         log(f"{name}: converged J = {start:.7g}; best {tries[by]:.7g} by {by} "
             f"(gap {(start - tries[by]) / abs(tries[by]):.2e}); " +
             ", ".join(f"{k}: {v:.7g}" for k, v in tries.items()))
-    if os.path.exists(path):
-        with open(path) as fh:
-            best["cases"] = {**json.load(fh)["cases"], **best["cases"]}
-    with open(path, "w") as fh:
-        json.dump(best, fh, indent=1)
-    results, _ = load(out)
-    add_best_known(results, out)
-    with open(os.path.join(out, "results.json"), "w") as fh:
-        json.dump(results, fh, indent=1, default=float)
+    if "best_known.json" in st:
+        best["cases"] = {**st.read_json("best_known.json")["cases"], **best["cases"]}
+    add_best_known(results, best)
+    st.commit({"best_known.json": json.dumps(best, indent=1).encode(),
+               "results.json": store.json_bytes(results)})
     return best
-
-
-def reach(cost, times, J_best, rel):
-    """First iteration (and its time) at which the best cost is within ``rel`` of ``J_best``."""
-    J = np.minimum.accumulate(np.asarray(cost, float))
-    hit = np.flatnonzero(J <= J_best * (1 + rel))
-    if not hit.size:
-        return None, None
-    return int(hit[0]), float(times[hit[0]])
 
 
 def speed(out="results", case="fig1", dy_iter=2400, lbfgs_iter=1500, holds=(16, 4, 1),
@@ -118,9 +103,10 @@ def speed(out="results", case="fig1", dy_iter=2400, lbfgs_iter=1500, holds=(16, 
     the stored Fig. 1 (so ``results`` must exist); the stored chain's history is in
     ``trajectories.npz``.
     """
-    results, recs = load(out)
-    (_, _, disc), = _problems(results, recs, (case,))
-    u0 = np.zeros((N, 2))
+    st = store.open_store(out)
+    results, recs = store.load(out)
+    (_, disc), = _problems(results, recs, (case,))
+    u0 = np.zeros((N, disc.n_u))
     runs = {}
     solvers = (
         ("dai-yuan + supersab", lambda: minimize(disc, u0, method="dai-yuan", max_iter=dy_iter,
@@ -139,8 +125,7 @@ def speed(out="results", case="fig1", dy_iter=2400, lbfgs_iter=1500, holds=(16, 
                      "n_eval": int(r.n_eval), "n_iter": int(r.n_iter), "wall_time_s": wall,
                      "final_cost": float(r.cost), "status": r.status}
         log(f"{case} from u = 0, {key}: J = {r.cost:.7g} after {r.n_iter} iterations, {wall:.0f} s")
-    with open(os.path.join(out, f"speed_{case}.json"), "w") as fh:
-        json.dump(runs, fh)
+    st.commit({f"speed_{case}.json": json.dumps(runs).encode()})
     return runs
 
 
@@ -149,11 +134,13 @@ def coarse_study(out="results", holds=(16, 4, 1), max_iter=3000, ftol=1e-4, wind
     """Every converged case from ``u = 0`` by coarse-to-fine L-BFGS-B, each stage with the
     converged runs' own ``ftol``/``window`` test, against the stored chain
     (``coarse_to_fine.json``)."""
-    results, recs = load(out)
+    st = store.open_store(out)
+    results, recs = store.load(out)
     rows = {"holds": list(holds), "ftol": ftol, "window": window, "cases": {}}
-    for name, _, disc in _problems(results, recs):
+    for c, disc in _problems(results, recs):
+        name = c.name
         t0 = time.perf_counter()
-        r, stages = coarse_to_fine(disc, np.zeros((N, 2)), holds, max_iter=max_iter,
+        r, stages = coarse_to_fine(disc, np.zeros((N, disc.n_u)), holds, max_iter=max_iter,
                                    ftol=ftol, window=window)
         wall = time.perf_counter() - t0
         c = results["cases"][name]
@@ -165,8 +152,7 @@ def coarse_study(out="results", holds=(16, 4, 1), max_iter=3000, ftol=1e-4, wind
         log(f"{name}: coarse-to-fine J = {r.cost:.6g} ({[s.n_iter for s in stages]} iterations, "
             f"{wall:.1f} s); chain J = {c['final_cost']:.6g} ({c['iterations']}, "
             f"{c['wall_time_s']} s)")
-    with open(os.path.join(out, "coarse_to_fine.json"), "w") as fh:
-        json.dump(rows, fh, indent=1)
+    st.commit({"coarse_to_fine.json": json.dumps(rows, indent=1).encode()})
     return rows
 
 
@@ -190,6 +176,7 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
     width comparison (the runs are deterministic)."""
     if not (isinstance(iterations, int) and iterations > 0):
         raise ValueError(f"iterations must be an int > 0, got {iterations!r}")
+    st = store.Store(out, create=True)
     base = Setting().manoeuvre
     rows = {"setting": {"case": "fig1", "actuators": "driver", "mu": 1.0, "task": "tracking",
                         "method": "l-bfgs-b", "start": "u = 0", "iterations": iterations,
@@ -211,7 +198,7 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
             return False
 
         t0 = time.perf_counter()
-        r = minimize(disc, np.zeros((N, 2)), method="l-bfgs-b", max_iter=iterations,
+        r = minimize(disc, np.zeros((N, disc.n_u)), method="l-bfgs-b", max_iter=iterations,
                      callback=watch)
         wall = time.perf_counter() - t0
         rec = record(r.states, r.u, disc.t, disc.problem.params, "driver")
@@ -232,20 +219,28 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
             f"{m['rms_ey_m']:.4f} m, peak steering rate {steer_rate(rec):.0f} deg/s, "
             f"|a_y| > {ay_limit_g} g for {over:.2f} s; {r.n_iter} iterations ({r.status}), "
             f"{wall:.0f} s")
-    os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, "formulation.json"), "w") as fh:
-        json.dump(rows, fh, indent=1)
+    st.commit({"formulation.json": json.dumps(rows, indent=1).encode()})
     return rows
+
+
+def _case_names(text):
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in CASES]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown case name(s) {', '.join(bad) or repr(text)}; "
+                                         f"expected some of {', '.join(CASES)}")
+    return names
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bptt.study.paper.best",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="results")
-    ap.add_argument("--lbfgs-iter", type=int, default=1500)
-    ap.add_argument("--ilqr-iter", type=int, default=10)
-    ap.add_argument("--dy-iter", type=int, default=300)
-    ap.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
+    ap.add_argument("--lbfgs-iter", type=count(0), default=1500)
+    ap.add_argument("--ilqr-iter", type=count(0), default=10)
+    ap.add_argument("--dy-iter", type=count(0), default=300)
+    ap.add_argument("--cases", default=None, type=_case_names,
+                    help=f"comma-separated case names of {', '.join(CASES)} (default: all)")
     ap.add_argument("--speed", action="store_true",
                     help="instead: Figs. 1 and 2 from u = 0 by Dai-Yuan, L-BFGS-B and "
                          "coarse-to-fine L-BFGS-B, run long")
@@ -255,6 +250,12 @@ def main(argv=None):
                     help="instead: the Fig. 1 problem from u = 0 by L-BFGS-B without the "
                          "driver's lag, without its rate cost, as used, and with sigma = 26 m")
     a = ap.parse_args(argv)
+    output_dir(ap, a.out)
+    if not a.formulation:       # the other studies read a finished paper run
+        try:
+            store.load(a.out)
+        except (store.StoreError, OSError) as exc:
+            ap.error(f"argument --out: {exc}")
     if a.formulation:
         formulation_study(a.out)
     elif a.coarse:
@@ -263,8 +264,7 @@ def main(argv=None):
         for case in ("fig1", "fig2"):
             speed(a.out, case)
     else:
-        study(a.out, a.lbfgs_iter, a.ilqr_iter, a.dy_iter,
-              a.cases.split(",") if a.cases else None)
+        study(a.out, a.lbfgs_iter, a.ilqr_iter, a.dy_iter, a.cases)
 
 
 if __name__ == "__main__":

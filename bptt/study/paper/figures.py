@@ -3,17 +3,16 @@
 A record holds at least ``t, X, Y, U, r, phi, beta, ay, delta_f, delta_r, dT``
 in SI units (angles in rad, ``dT`` in N m), as produced by
 :func:`bptt.study.case.record`. The functions only draw; nothing is computed here
-that the records do not hold.
+that the records do not hold. They import nothing of the runner: they read the store
+(:mod:`bptt.study.store`).
 """
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 __all__ = ["tracking_figure", "roll_figure", "comparison_figure", "convergence_figure",
-           "speed_figure", "save_figures"]
+           "speed_figure", "draw_figures", "save_figures"]
 
 G = 9.81
 _DEG = 180.0 / np.pi
@@ -158,39 +157,56 @@ def speed_figure(runs, J_best, title=""):
     return fig
 
 
-def save_figures(out="results"):
-    """Draw Figs. 1–8 and the convergence plot from the stored records."""
+def draw_figures(results, R) -> dict:
+    """Figs. 1–8 and the convergence plot of a paper run as PNG bytes, ``{file name: bytes}``;
+    ``results`` and the records ``R`` as :func:`bptt.study.store.load` returns them."""
+    import io
+
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..case import CASES
+    from ..case import CASES, MANOEUVRE, passive_name
     from ..manoeuvres import DoubleLaneChange
-    from .runner import load
-    results, R = load(out)
     man = DoubleLaneChange(**results["setting"]["manoeuvre"])
-    fig = tracking_figure([("ideal driver", R["fig1"])], R["reference"],
-                            title="Fig. 1: ideal driver, mu = 1")
-    fig.savefig(os.path.join(out, "fig1.png"), dpi=90)
-    for name in ("fig2", "fig3", "fig4", "fig5"):
-        fig_, act, *_ , desc = CASES[name]
-        steer = "delta_r" if "ARS" in act else "delta_f"
-        fig = tracking_figure([(act, R[name]), ("no control", R["passive_mu06"])],
-                                R["fig1_reached"], steer=steer, title=f"{fig_}: {desc}")
-        fig.savefig(os.path.join(out, f"{name}.png"), dpi=90)
     Xc = np.linspace(0, 150, 600)
     corridor = (Xc, man.Y_R(Xc) - man.Y_offset, man.Y_R(Xc) + man.Y_offset)
-    fig = roll_figure([("roll-minimising driver", R["fig6"]), ("tracking driver", R["fig1"])],
-                        corridor, R["reference"], title="Fig. 6: roll minimisation, mu = 1")
-    fig.savefig(os.path.join(out, "fig6.png"), dpi=90)
-    fig = roll_figure([("TVD", R["fig7"]), ("no control", R["passive_mu1"])], corridor,
-                        R["reference"], title="Fig. 7: roll minimisation with TVD, mu = 1")
-    fig.savefig(os.path.join(out, "fig7.png"), dpi=90)
-    fig = comparison_figure([("no control", R["passive_mu1"]), ("TVD", R["fig7"]),
-                               ("ideal driver", R["fig6"])],
-                              title="Fig. 8: passive, TVD and ideal driver (roll minimisation)")
-    fig.savefig(os.path.join(out, "fig8.png"), dpi=90)
-    fig = convergence_figure({k: v for k, v in R["convergence"].items()},
-                               title="Fig. 1 problem: convergence")
-    fig.savefig(os.path.join(out, "convergence.png"), dpi=90)
+    label = {"driver": "ideal driver"}
+    figs = {}
+    for c in CASES.values():
+        ref = R["reference"] if c.reference == MANOEUVRE else R[c.reference + "_reached"]
+        runs = [(label.get(c.actuators, c.actuators), R[c.name])]
+        if c.passive:
+            runs.append(("no control", R[passive_name(c.mu)]))
+        if c.task == "tracking":
+            figs[c.name] = tracking_figure(runs, ref, steer=c.steer_signal, title=c.title)
+        else:
+            if c.actuators == "driver":      # Fig. 6: against the tracking driver of Fig. 1
+                runs = [("roll-minimising driver", R[c.name])] + [
+                    ("tracking driver", R[o.name]) for o in CASES.values()
+                    if o.actuators == "driver" and o.task == "tracking" and o.mu == c.mu]
+            figs[c.name] = roll_figure(runs, corridor, R["reference"], title=c.title)
+    roll = [c for c in CASES.values() if c.task == "roll"]
+    if roll:                                  # Fig. 8: passive, then the roll minimisers
+        comp = [("no control", R[passive_name(c.mu)]) for c in roll if c.passive][:1]
+        comp += [(label.get(c.actuators, c.actuators), R[c.name])
+                 for c in sorted(roll, key=lambda c: c.actuators == "driver")]
+        figs["fig8"] = comparison_figure(
+            comp, title="Fig. 8: passive, TVD and ideal driver (roll minimisation)")
+    figs["convergence"] = convergence_figure({k: v for k, v in R["convergence"].items()},
+                                             title="Fig. 1 problem: convergence")
+    out = {}
+    for name, fig in figs.items():
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=90)
+        out[f"{name}.png"] = buf.getvalue()
     plt.close("all")
+    return out
+
+
+def save_figures(out="results"):
+    """Redraw the figures of the store ``out`` from its records and commit them."""
+    from .. import store
+    st = store.open_store(out)
+    results, R = store.load(out)
+    st.commit(draw_figures(results, R))

@@ -18,19 +18,21 @@ choices are documented in :class:`bptt.study.manoeuvres.DoubleLaneChange`.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import time
 
 import numpy as np
 
-from ..book import best_constant_eta
 from ...discrete import NonFiniteError, discretize
 from ...optimize import minimize
-from ..case import CASES, N, TAU, TF, Setting, build, passive, record
+from .. import store
+from ..cli import count, nonnegative, output_dir
+from ..book import best_constant_eta
+from ..case import (CASES, MANOEUVRE, N, OPTIMISED, TAU, TF, Setting, build, passive,
+                    passive_name, record)
 from .claims import convergence_summary, corridor_metrics, metrics
 
-__all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "steer_rate", "adams_order_accuracy", "lq_benchmark", "main"]
+__all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "steer_rate",
+           "adams_order_accuracy", "lq_benchmark", "main"]
 
 
 def _finite_check(rec, name):
@@ -43,7 +45,7 @@ def run_case(setting: Setting, actuators, mu, task, delta_f=None, ref=None, u0=N
              progress=True, label="", exit=True, **opt):
     """Optimise one case; returns ``(record, result, wall time, disc)``."""
     disc = build(setting, actuators, mu, task, delta_f, ref, exit)
-    u0 = np.zeros((N, 2)) if u0 is None else u0
+    u0 = np.zeros((N, disc.n_u)) if u0 is None else u0
     t0 = time.perf_counter()
     kw = dict(method="dai-yuan", max_iter=setting.iterations, beta_max=setting.beta_max,
               progress=progress)
@@ -71,69 +73,84 @@ def steer_rate(rec):
     return float(np.max(np.abs(np.diff(np.degrees(rec["delta_f"])))) / TAU)
 
 
-def _chain(s, solve, tag, log):
-    """The seven cases in the order they depend on each other.
+def _chain(s, solve, tag, log, parts=None, chain="budget"):
+    """The cases of :data:`~bptt.study.case.CASES` in the order they depend on each other.
 
-    ``solve(name, disc) -> (OptimizeResult, wall, history)``. Figs. 2–5 replay the
-    front steering of this chain's Fig. 1 and track its reached path; Fig. 7
-    replays the same steering. Returns ``(metrics by case, records, Fig. 1 disc)``.
+    ``solve(case, disc) -> (OptimizeResult, wall, history)``. A case replays the front
+    steering of the case its ``steering`` names and tracks the path reached by the one its
+    ``reference`` names, both from this chain; a case with ``passive`` is compared with
+    the uncontrolled car on its road and steering. ``parts``
+    (:class:`~bptt.study.store.Checkpoints`): finished cases are read from there instead
+    of solved, and each newly solved case is written there. Returns
+    ``(metrics by case, records, discretisations by case, (u, cost history) by case)``.
     """
-    man, t = s.manoeuvre, s.t
-    XR, YR = man.reference(t)
-    ref0 = {"t": t, "X": XR, "Y": YR}
-    t_mid = man.X0 / man.U0
-    cases, recs = {}, {}
+    t = s.t
 
-    def one(name, act, mu, task, df, ref, exit=True, corridor=False):
-        disc = build(s, act, mu, task, df, ref, exit)
-        res, wall, hist = solve(name, disc)
-        rec = record(res.states, res.u, disc.t, disc.problem.params, act)
-        _finite_check(rec, name)
-        m = metrics(rec, ref if ref is not None else ref0, t_mid)
-        m.update(iterations=int(hist.size - 1), final_cost=float(res.cost),
-                 initial_cost=float(hist[0]), wall_time_s=round(wall, 2),
-                 status=res.status, message=res.message, success=bool(res.success),
-                 last10_drop=last_drop(hist), peak_steer_rate_deg_s=steer_rate(rec))
-        if corridor:
-            m.update(corridor_metrics(rec, man))
-        cases[name] = m
-        recs[name] = _strip(rec)
-        recs[name + "_history"] = {"cost": hist}
-        log(f"{tag} {name}: J {m['initial_cost']:.5g} -> {m['final_cost']:.5g} in "
-            f"{m['iterations']} iterations, {wall:.1f} s ({res.status}); rms_ey "
-            f"{m['rms_ey_m']:.3f} m, peak a_y {m['peak_ay_g']:.3f} g, roll "
-            f"{m['peak_roll_deg']:.2f} deg")
-        return rec, disc
+    def reference(man):
+        XR, YR = man.reference(t)
+        return {"t": t, "X": XR, "Y": YR}
 
-    log(f"{tag} Fig. 1: ideal driver at mu = 1 (tracking)")
-    rec1, disc1 = one("fig1", "driver", 1.0, "tracking", None, None)
-    df1 = rec1["delta_f"][:N].copy()
-    ref1 = {"t": t, "X": rec1["X"], "Y": rec1["Y"]}
-    recs["reference"], recs["fig1_reached"] = ref0, ref1
-    p06 = passive(s, 0.6, df1)
-    cases["passive_mu06"] = metrics(p06, ref1, t_mid)
-    recs["passive_mu06"] = _strip(p06)
-    for name in ("fig2", "fig3", "fig4", "fig5"):
-        fig, act, mu, task, _, desc = CASES[name]
-        log(f"{tag} {fig}: {desc}")
-        one(name, act, mu, task, df1, ref1)
-    log(f"{tag} Fig. 6: roll minimisation, driver, mu = 1")
-    # from straight driving: warm-started from Fig. 1 the run stalled in a local minimum
-    # (measured: roll unchanged after 400 iterations)
-    one("fig6", "driver", 1.0, "roll", None, None, corridor=True)
-    log(f"{tag} Fig. 7: roll minimisation, TVD, mu = 1, steering from Fig. 1")
-    # corridor, no exit conditions: with the steering fixed, the TVD has too little
-    # authority to enforce (45), whose penalty then dominated (measured: roll unchanged)
-    one("fig7", "TVD", 1.0, "roll", df1, None, exit=False, corridor=True)
-    p10 = passive(s, 1.0, df1)
-    cases["passive_mu1"] = {**metrics(p10, ref0, t_mid), **corridor_metrics(p10, man)}
-    recs["passive_mu1"] = _strip(p10)
-    return cases, recs, disc1
+    cases, recs, discs, runs = {}, {"reference": reference(s.manoeuvre)}, {}, {}
+    steering, reached, passive_of = {}, {}, {}
+    for c in CASES.values():
+        man = c.manoeuvre or s.manoeuvre
+        ref0, t_mid = reference(man), man.t_split
+        df = None if c.steering == OPTIMISED else steering[c.steering]
+        ref = None if c.reference == MANOEUVRE else reached[c.reference]
+        if c.passive:
+            key = passive_name(c.mu)
+            if passive_of.setdefault(key, c.steering) != c.steering:
+                raise ValueError(f"case {c.name!r}: {key} is already the passive car steered by "
+                                 f"{passive_of[key]!r}")
+            if key not in cases:
+                p = passive(s, c.mu, df)
+                cases[key] = metrics(p, ref if ref is not None else ref0, t_mid)
+                if c.corridor:
+                    cases[key].update(corridor_metrics(p, man))
+                recs[key] = _strip(p)
+        disc = c.build(s, df, ref)
+        part = f"{chain}_{c.name}"
+        done = parts.get(part) if parts is not None else None
+        if done is not None:
+            arrays, m = done
+            rec = {k[4:]: v for k, v in arrays.items() if k.startswith("rec/")}
+            hist, u = arrays["history"], rec["u"]
+            log(f"{tag} {c.title}: finished before, read back")
+        else:
+            log(f"{tag} {c.title}")
+            res, wall, hist = solve(c, disc)
+            rec = _strip(record(res.states, res.u, disc.t, disc.problem.params, c.actuators))
+            _finite_check(rec, c.name)
+            u = res.u
+            m = metrics(rec, ref if ref is not None else ref0, t_mid)
+            m.update(iterations=int(hist.size - 1), final_cost=float(res.cost),
+                     initial_cost=float(hist[0]), wall_time_s=round(wall, 2),
+                     status=res.status, message=res.message, success=bool(res.success),
+                     last10_drop=last_drop(hist), peak_steer_rate_deg_s=steer_rate(rec))
+            if c.corridor:
+                m.update(corridor_metrics(rec, man))
+            if parts is not None:
+                parts.put(part, {"history": hist, **{"rec/" + k: v for k, v in rec.items()}}, m)
+            log(f"{tag} {c.name}: J {m['initial_cost']:.5g} -> {m['final_cost']:.5g} in "
+                f"{m['iterations']} iterations, {m['wall_time_s']:.1f} s ({m['status']}); "
+                f"rms_ey {m['rms_ey_m']:.3f} m, peak a_y {m['peak_ay_g']:.3f} g, roll "
+                f"{m['peak_roll_deg']:.2f} deg")
+        cases[c.name] = m
+        recs[c.name] = rec
+        recs[c.name + "_history"] = {"cost": hist}
+        discs[c.name], runs[c.name] = disc, (u, hist)
+        steering[c.name] = np.asarray(rec["delta_f"][:N]).copy()
+        reached[c.name] = {"t": t, "X": rec["X"], "Y": rec["Y"]}
+    for c in CASES.values():
+        if c.reference != MANOEUVRE:
+            recs[c.reference + "_reached"] = reached[c.reference]
+    return cases, recs, discs, runs
 
 
 def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e-4, window=50,
         max_converge=3000, progress=True, figures=True, log=print):
-    """Run every case twice; write results.json, trajectories.npz and the figures to ``out``.
+    """Run every case twice; commit results.json, trajectories.npz and the figures to the
+    store ``out`` (:mod:`bptt.study.store`).
 
     1. **Budget** (the paper): Dai–Yuan + SuperSAB, ``M = iterations`` from
        ``u = 0``, ``beta_max`` (default 1, the paper's safe value). Stored under
@@ -141,17 +158,28 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
     2. **Converged** (beyond the paper): ``M`` Dai–Yuan iterations from ``u = 0``,
        then L-BFGS-B with the same gradient until the best cost falls by at most
        ``ftol`` (relative) over ``window`` iterations (``minimize``'s ``ftol``/``window``).
-       Figs. 1 and 6 continue their budgeted runs (same problems); Figs. 2–5
-       and 7 take the converged Fig. 1's steering and path, so they are other
-       problems than the budget's and get their own Dai–Yuan start. Stored under ``results["cases"]``; claims 1–5 are
-       judged here.
+       A case built from no other case's result (Figs. 1 and 6) continues its budgeted
+       run (same problem); the others take the converged chain's steering and path, so
+       they are other problems than the budget's and get their own Dai–Yuan start.
+       Stored under ``results["cases"]``; claims 1–5 are judged here.
 
     The convergence study repeats the budgeted Fig. 1 with the other cap (1.2,
     the paper's faster one) and with plain gradient descent at a constant rate.
-    If ``out/best_known.json`` (:mod:`bptt.study.paper.best`) holds the best costs
-    found for the same problems, each case gets ``best_known_cost`` and ``gap``.
+    If the store holds ``best_known.json`` (:mod:`bptt.study.paper.best`) with the best
+    costs found for the same problems, each case gets ``best_known_cost`` and ``gap``.
+
+    ``out`` is checked before any work; every finished case is kept in ``out/.partial/``
+    so that a rerun with the same arguments resumes; the output is committed at the end
+    in one step (an interrupted run leaves the previous output as it was).
     """
-    os.makedirs(out, exist_ok=True)
+    for name, v, lo in (("iterations", iterations, 0), ("gd_iterations", gd_iterations, 0),
+                        ("max_converge", max_converge, 0), ("window", window, 1)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
+            raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
+    for name, v in (("beta_max", beta_max), ("ftol", ftol)):
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    st = store.Store(out, create=True)
     s = Setting(iterations=iterations, beta_max=beta_max)
     man = s.manoeuvre
     results = {"setting": {"tf": TF, "tau": TAU, "N": N, "order": s.order,
@@ -162,90 +190,110 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
                                          "ftol": ftol, "window": window,
                                          "max_iter": max_converge},
                            "manoeuvre": {k: getattr(man, k) for k in man.__dataclass_fields__}}}
+    parts = store.Checkpoints(st, {"setting": results["setting"], "gd_iterations": gd_iterations,
+                                   "cases": [repr(c) for c in CASES.values()]})
     t_start, cpu_start = time.perf_counter(), time.process_time()
-    budget = {}
+    budget_walls = {}
 
-    def solve_budget(name, disc):
+    def solve_budget(case, disc):
         t0 = time.perf_counter()
-        res = minimize(disc, np.zeros((N, 2)), method="dai-yuan", max_iter=iterations,
+        res = minimize(disc, np.zeros((N, disc.n_u)), method="dai-yuan", max_iter=iterations,
                        beta_max=s.beta_max, progress=progress)
-        budget[name] = res
         return res, time.perf_counter() - t0, np.asarray(res.history["cost"])
 
-    def solve_converged(name, disc):
-        # Figs. 1, 6 solve the budget's own problems: continue the budgeted run. Figs. 2-5, 7
-        # replay another steering (and track another path): a budget-like Dai-Yuan run from
-        # u = 0 on the new problem first (measured: warm starts from the budgeted controls spun
-        # the wet-road car and stalled at 15-25x the cost; L-BFGS-B from u = 0 stalled after
-        # 3 iterations on Fig. 7)
-        same = CASES[name][4] == "optimised"
+    def solve_converged(case, disc):
+        # a case built from no other case's result solves the budget's own problem: continue
+        # the budgeted run. The others replay another steering (and track another path): a
+        # budget-like Dai-Yuan run from u = 0 on the new problem first (measured: warm
+        # starts from the budgeted controls spun the wet-road car and stalled at 15-25x the
+        # cost; L-BFGS-B from u = 0 stalled after 3 iterations on Fig. 7)
+        same = not case.depends_on
         t0 = time.perf_counter()
-        b = budget[name] if same else minimize(disc, np.zeros((N, 2)), method="dai-yuan",
-                                               max_iter=iterations, beta_max=s.beta_max,
-                                               progress=progress)
-        t_dy = results["budget"][name]["wall_time_s"] if same else time.perf_counter() - t0
+        if same:
+            u_b, hist_b = budget_runs[case.name]
+        else:
+            b = minimize(disc, np.zeros((N, disc.n_u)), method="dai-yuan", max_iter=iterations,
+                         beta_max=s.beta_max, progress=progress)
+            u_b, hist_b = b.u, np.asarray(b.history["cost"])
+        t_dy = results["budget"][case.name]["wall_time_s"] if same else time.perf_counter() - t0
         t0 = time.perf_counter()
-        res = minimize(disc, b.u, method="l-bfgs-b", max_iter=max_converge, ftol=ftol,
+        res = minimize(disc, u_b, method="l-bfgs-b", max_iter=max_converge, ftol=ftol,
                        window=window, progress=progress)
         wall = time.perf_counter() - t0 + t_dy
-        hist = np.concatenate([b.history["cost"], res.history["cost"][1:]])
+        hist = np.concatenate([hist_b, res.history["cost"][1:]])
         return res, wall, hist
 
-    results["budget"], rb, disc1 = _chain(s, solve_budget, "[budget M = %d]" % iterations, log)
-    results["cases"], rc, _ = _chain(s, solve_converged, "[converged]", log)
+    results["budget"], rb, discs, budget_runs = _chain(
+        s, solve_budget, "[budget M = %d]" % iterations, log, parts)
+    results["cases"], rc, _, _ = _chain(s, solve_converged, "[converged]", log, parts,
+                                     "converged")
     recs = {**rc, **{"budget_" + k: v for k, v in rb.items()}}
-    res1 = budget["fig1"]
+    disc1 = discs["fig1"]
 
     # Convergence claim (budgeted Fig. 1): plain gradient (constant eta) vs Dai-Yuan, beta_max
-    log(f"Convergence: gradient descent, constant eta, {gd_iterations} iterations")
-    conv = {}
-    u0 = np.zeros((N, 2))
-    eta_gd, eta_ok = best_constant_eta(disc1, u0)
-    if not eta_ok:
-        log(f"warning: no constant rate tried gave a monotone start; using eta = {eta_gd:.3g}")
-    t0 = time.perf_counter()
-    gd = minimize(disc1, u0, method="gd", step="constant", eta0=eta_gd, max_iter=gd_iterations,
-                  progress=progress)
-    conv["gd_constant"] = {"eta": eta_gd, "eta_monotone": eta_ok, "cost": gd.history["cost"],
-                           "wall": time.perf_counter() - t0}
-    t0 = time.perf_counter()
-    other = 1.0 if s.beta_max != 1.0 else 1.2
-    alt = minimize(disc1, u0, method="dai-yuan", max_iter=iterations, beta_max=other,
-                   progress=progress)
-    conv["dy_beta_other"] = {"beta_max": other, "cost": alt.history["cost"],
-                             "wall": time.perf_counter() - t0}
-    conv["dy_fig1"] = {"beta_max": s.beta_max, "cost": res1.history["cost"]}
+    done = parts.get("convergence")
+    if done is None:
+        log(f"Convergence: gradient descent, constant eta, {gd_iterations} iterations")
+        conv = {}
+        u0 = np.zeros((N, disc1.n_u))
+        eta_gd, eta_ok = best_constant_eta(disc1, u0)
+        if not eta_ok:
+            log(f"warning: no constant rate tried gave a monotone start; using eta = {eta_gd:.3g}")
+        t0 = time.perf_counter()
+        gd = minimize(disc1, u0, method="gd", step="constant", eta0=eta_gd,
+                      max_iter=gd_iterations, progress=progress)
+        conv["gd_constant"] = {"eta": eta_gd, "eta_monotone": eta_ok,
+                               "cost": np.asarray(gd.history["cost"]),
+                               "wall": time.perf_counter() - t0}
+        t0 = time.perf_counter()
+        other = 1.0 if s.beta_max != 1.0 else 1.2
+        alt = minimize(disc1, u0, method="dai-yuan", max_iter=iterations, beta_max=other,
+                       progress=progress)
+        conv["dy_beta_other"] = {"beta_max": other, "cost": np.asarray(alt.history["cost"]),
+                                 "wall": time.perf_counter() - t0}
+        parts.put("convergence", {k: v["cost"] for k, v in conv.items()},
+                  {k: {a: b for a, b in v.items() if a != "cost"} for k, v in conv.items()})
+    else:
+        costs, meta = done
+        conv = {k: {**meta[k], "cost": costs[k]} for k in meta}
+        log("Convergence: finished before, read back")
+    conv["dy_fig1"] = {"beta_max": s.beta_max, "cost": budget_runs["fig1"][1]}
     results["convergence"] = convergence_summary(conv, iterations)
     recs["convergence"] = {k: np.asarray(v["cost"]) for k, v in conv.items()}
     recs["convergence"]["converged_fig1"] = rc["fig1_history"]["cost"]
-    log("Claim 7: accuracy of the discrete optimum against the Adams order")
-    results["adams_order"] = adams_order_accuracy()
+    done = parts.get("adams_order")
+    if done is None:
+        log("Claim 7: accuracy of the discrete optimum against the Adams order")
+        results["adams_order"] = adams_order_accuracy()
+        parts.put("adams_order", {}, results["adams_order"])
+    else:
+        results["adams_order"] = done[1]
     results["total_wall_time_s"] = round(time.perf_counter() - t_start, 1)
     # the machine may be shared: the process's CPU time says what the run itself cost
     results["total_cpu_time_s"] = round(time.process_time() - cpu_start, 1)
-    add_best_known(results, out)
+    if parts.resumed:
+        results["resumed_parts"] = list(parts.resumed)
+        log(f"resumed {len(parts.resumed)} finished parts: {', '.join(parts.resumed)}")
+    if "best_known.json" in st:
+        add_best_known(results, st.read_json("best_known.json"))
 
-    with open(os.path.join(out, "results.json"), "w") as fh:
-        json.dump(results, fh, indent=1, default=float)
     flat = {f"{name}/{k}": np.asarray(v) for name, rec in recs.items() for k, v in rec.items()}
-    np.savez_compressed(os.path.join(out, "trajectories.npz"), **flat)
+    files = {"results.json": store.json_bytes(results), "trajectories.npz": store.npz_bytes(flat)}
     if figures:
-        from .figures import save_figures
-        save_figures(out)
-    log(f"wrote {out}/results.json, trajectories.npz and figures; "
-        f"total {results['total_wall_time_s']} s")
+        from .figures import draw_figures
+        files.update(draw_figures(results, {n: dict(r) for n, r in recs.items()}))
+    st.commit(files)
+    parts.clear()
+    log(f"wrote {st.path}: {', '.join(sorted(files))}; total {results['total_wall_time_s']} s")
     return results
 
 
-def add_best_known(results, out):
+def add_best_known(results, best):
     """Gap of every budgeted and converged case to the best cost found for the same
-    discrete problem (``out/best_known.json``, written by :mod:`bptt.study.paper.best`);
-    a file recorded from other converged runs (different start costs) is ignored."""
-    path = os.path.join(out, "best_known.json")
-    if not os.path.exists(path):
-        return
-    with open(path) as fh:
-        best = json.load(fh)
+    discrete problem (``best``: the contents of ``best_known.json``, written by
+    :mod:`bptt.study.paper.best`); an entry recorded from other converged runs (different
+    start costs) is ignored. A budgeted case built from another case's result solves
+    another problem than its converged twin and gets no gap."""
     for name, b in best["cases"].items():
         conv = results["cases"].get(name)
         if conv is None or abs(b["start_cost"] - conv["final_cost"]) > 1e-9 * abs(b["start_cost"]):
@@ -253,8 +301,8 @@ def add_best_known(results, out):
         J = min(b["best_cost"], conv["final_cost"])
         for part in ("cases", "budget"):
             m = results[part][name]
-            if part == "budget" and name not in ("fig1", "fig6"):
-                continue   # Figs. 2-5, 7 of the budget chain solve other problems (Fig. 1's path)
+            if part == "budget" and CASES[name].depends_on:
+                continue
             m["best_known_cost"] = J
             m["best_known_by"] = b["by"]
             m["gap"] = float((m["final_cost"] - J) / abs(J))
@@ -325,34 +373,30 @@ def adams_order_accuracy(orders=(1, 2, 3, 4, 5, 6), N_lq=50, N_pr=100, rules=("a
 
 
 def load(out="results"):
-    """``(results, records)`` written by :func:`run`; records keyed by case name."""
-    with open(os.path.join(out, "results.json")) as fh:
-        results = json.load(fh)
-    recs = {}
-    with np.load(os.path.join(out, "trajectories.npz")) as z:
-        for key in z.files:
-            case, name = key.split("/", 1)
-            recs.setdefault(case, {})[name] = z[key]
-    return results, recs
+    """``(results, records)`` written by :func:`run`; records keyed by case name
+    (:func:`bptt.study.store.load`)."""
+    return store.load(out)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bptt.paper", description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="results", help="output directory (default: results)")
-    ap.add_argument("--iterations", type=int, default=400, help="Dai-Yuan iterations M")
-    ap.add_argument("--gd-iterations", type=int, default=4000,
+    ap.add_argument("--iterations", type=count(0), default=400, help="Dai-Yuan iterations M")
+    ap.add_argument("--gd-iterations", type=count(0), default=4000,
                     help="plain-gradient iterations for the convergence claim")
-    ap.add_argument("--beta-max", type=float, default=1.0,
+    ap.add_argument("--beta-max", type=nonnegative, default=1.0,
                     help="cap of eq. (39) for every case (default 1)")
-    ap.add_argument("--ftol", type=float, default=1e-4,
+    ap.add_argument("--ftol", type=nonnegative, default=1e-4,
                     help="converged runs: relative fall of the best cost over --window")
-    ap.add_argument("--window", type=int, default=50, help="window of the --ftol test")
-    ap.add_argument("--max-converge", type=int, default=3000,
+    ap.add_argument("--window", type=count(1), default=50, help="window of the --ftol test")
+    ap.add_argument("--max-converge", type=count(0), default=3000,
                     help="converged runs: at most this many L-BFGS-B iterations")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     a = ap.parse_args(argv)
+    output_dir(ap, a.out)
     run(a.out, a.iterations, a.gd_iterations, a.beta_max, a.ftol, a.window, a.max_converge,
-        progress=not a.no_progress)
+        progress=not a.no_progress, figures=not a.no_figures)
 
 
 if __name__ == "__main__":

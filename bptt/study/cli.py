@@ -1,0 +1,47 @@
+"""Command-line helpers shared by the study's entry points: argument types whose errors are
+one argparse line, and the check of ``--out`` before any work."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+from . import store
+
+__all__ = ["count", "nonnegative", "output_dir"]
+
+
+def count(lo):
+    """argparse type: an integer >= ``lo``."""
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {v}")
+        return v
+    return parse
+
+
+def nonnegative(text):
+    """argparse type: a finite number >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not (np.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
+def output_dir(ap, out):
+    """Check ``--out`` before any work: one argparse error line if it cannot be a store."""
+    try:
+        store.check_writable(out)
+        if os.path.isdir(out) and os.listdir(out):
+            store.open_store(out)
+    except store.StoreError as exc:
+        ap.error(f"argument --out: {exc}")

@@ -1,0 +1,122 @@
+"""The manoeuvre protocol: what a manoeuvre gives to build an optimal-control problem.
+
+A manoeuvre is what the car is asked to do on top of the vehicle model
+(:mod:`bptt.vehicle`): a reference path, the running cost of each task with its exact
+derivative, the path constraints (eq. (4)) with their Jacobian and weights, and the
+final conditions (eq. (5)). It keeps its numbers in a block of the parameter array
+after the vehicle's (``bptt.vehicle.params_end(p)`` is where the block starts), so its
+numba callables read them from ``p``. :meth:`Manoeuvre.problem` assembles the
+:class:`bptt.Problem` from those pieces; a new manoeuvre is one module with one
+subclass, and a row of :data:`bptt.study.case.CASES` that names it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+
+from ... import vehicle
+from ...problem import Problem
+from ...vehicle import jac10, params_end, rhs10
+
+__all__ = ["Manoeuvre", "vehicle_params_array"]
+
+
+def vehicle_params_array(vehicle_params) -> np.ndarray:
+    """``vehicle_params`` as a bare vehicle parameter array (no manoeuvre block yet)."""
+    vp = np.ascontiguousarray(vehicle_params, dtype=np.float64)
+    if vp.ndim != 1 or vp.size < vehicle.layout.P_DF0 or vp.size != params_end(vp):
+        raise ValueError("vehicle_params must be a bare vehicle parameter array "
+                         "(bptt.vehicle.make_params / VehicleParams.to_array), got length "
+                         f"{vp.size}")
+    return vp
+
+
+class Manoeuvre:
+    """Base of the manoeuvres (a frozen dataclass in each subclass).
+
+    A subclass sets :attr:`tasks` and :attr:`U0` (the entry speed, m/s) and implements
+    :meth:`reference`, :meth:`block`, :meth:`running_cost`; :meth:`constraints` and
+    :meth:`final` default to none. Each callable has the package's signatures
+    (``f(x, u, t, p)``; final ``phi(x, p)``) and each derivative is the exact
+    ``[d/dx, d/du]`` row or matrix for ``jacobian="analytic"`` (eq. (36)).
+    """
+
+    #: the tasks this manoeuvre poses (the ``task`` of a case)
+    tasks: tuple = ()
+    #: number of controls the costs and constraints are written for
+    n_u: int = 2
+
+    def replace(self, **changes):
+        """A copy with ``changes`` (checked as at construction)."""
+        return type(self)(**{**asdict(self), **changes})
+
+    def check_task(self, task):
+        if task not in self.tasks:
+            raise ValueError(f"task of {type(self).__name__} must be one of {self.tasks}, "
+                             f"got {task!r}")
+        return task
+
+    def for_actuators(self, actuators):
+        """The manoeuvre as posed to a car with ``actuators`` (a name of
+        :data:`bptt.vehicle.ACTUATOR_CONFIGS`); by default itself."""
+        return self
+
+    def reference(self, t):
+        """``(X_R(t), Y_R(t))``: the reference path over time (also where tracking errors
+        are measured from)."""
+        raise NotImplementedError
+
+    @property
+    def t_split(self):
+        """Time splitting the manoeuvre into two parts for the error metrics (None: half)."""
+        return None
+
+    def block(self, tf, t_ref=None, X_ref=None, Y_ref=None) -> np.ndarray:
+        """The manoeuvre's block of the parameter array; ``(t_ref, X_ref, Y_ref)`` a path
+        to track instead of :meth:`reference` (for tasks that track one)."""
+        raise NotImplementedError
+
+    def running_cost(self, task, lag=False):
+        """``(F0, dF0)``: running cost of ``task`` and its exact gradient; ``lag``: the
+        variant for :meth:`lagged` dynamics (a state appended)."""
+        raise NotImplementedError
+
+    def constraints(self, task):
+        """``(g, dg, weights)`` of the path inequalities ``g <= 0`` (eq. (4)), or
+        ``(None, None, 0.0)``."""
+        return None, None, 0.0
+
+    def final(self, task, exit=True):
+        """``(phi, weight)`` of the final conditions ``phi(x(t_f)) = 0`` (eq. (5)), or
+        ``(None, 0.0)``."""
+        return None, 0.0
+
+    def lagged(self, dynamics):
+        """``(dynamics, jacobian)`` if ``dynamics`` is this manoeuvre's lagged variant of the
+        car (it appends states), else None."""
+        return None
+
+    def problem(self, dynamics, x0, tf, vehicle_params, task, t_ref=None, X_ref=None,
+                Y_ref=None, exit=True, exact=True) -> Problem:
+        """The :class:`bptt.Problem` of ``task`` for the car ``dynamics`` (``rhs10``, its
+        exact Jacobian ``jac10`` attached, or a :meth:`lagged` variant) from ``x0``;
+        ``exact=False``: no derivative callables (finite differences only)."""
+        self.check_task(task)
+        vp = vehicle_params_array(vehicle_params)
+        p = np.concatenate([vp, self.block(tf, t_ref, X_ref, Y_ref)])
+        lag = self.lagged(dynamics)
+        x0 = np.asarray(x0, float)
+        if lag is not None:
+            x0 = np.concatenate([x0, np.zeros(lag[2])])
+        jac = lag[1] if lag is not None else (jac10 if dynamics is rhs10 else None)
+        F0, dF0 = self.running_cost(task, lag is not None)
+        g, dg, w = self.constraints(task)
+        phi, w_phi = self.final(task, exit)
+        if not exact:
+            jac = dF0 = dg = None
+        return Problem(dynamics, x0, tf, self.n_u, running_cost=F0, inequality=g,
+                       inequality_weight=w, final=phi, final_weight=w_phi, params=p,
+                       dynamics_jacobian=jac, running_cost_gradient=dF0,
+                       inequality_jacobian=dg)
