@@ -41,7 +41,7 @@ def thread_counts():
 
 
 #: the figures before the Jacobians ran in parallel (serial sweep, one core, quiet
-#: machine; issue 10): value-and-gradient / cost
+#: machine): value-and-gradient / cost
 BEFORE = {"oscillator chain": "forward differences about 15",
           "vehicle (Fig. 2 problem)": "forward differences 16 (46.7 ms / 2.9 ms), "
                                       "exact dynamics rows + central-difference cost row 8.5"}
@@ -90,7 +90,7 @@ def core(N: int = 2000, repeats: int = 15, problem=None, label="oscillator chain
           "target gradient/cost <= 22")
     print("'paper' = one gradient by the dense matrix recursion (28)-(32), for comparison")
     if label in BEFORE:
-        print(f"before the parallel Jacobians (serial sweep, issue 10): {BEFORE[label]}")
+        print(f"before the parallel Jacobians (serial sweep): {BEFORE[label]}")
     return rows
 
 
@@ -127,7 +127,7 @@ def compile_times():
         for label in ("cold", "warm", "warm"):
             wall, imp, solve = _fresh_process(tmp)
             print(f"{label:>8} {wall:>7.2f}s {imp:>7.2f}s {solve:>7.2f}s")
-    print("target: <= 3 s warm; before the parallel Jacobians (issue 10): cold 10.1 s, "
+    print("target: <= 3 s warm; before the parallel Jacobians: cold 10.1 s, "
           "warm about 1 s")
 
 

@@ -157,7 +157,7 @@ PROBLEMS = {
     "catalyst": (_catalyst_casadi, 1000, "ddp"),       # bang-singular-bang
     "lq": (_lq_casadi, 2000, "ilqr"),                  # one Newton step is exact
 }
-#: what ``python -m bptt.study.compare.casadi`` runs by default (issue 11's two problems)
+#: what ``python -m bptt.study.compare.casadi`` runs by default (the chain and parallel reactions)
 DEFAULT = ("chain", "parallel_reactions")
 
 

@@ -15,7 +15,7 @@ from .runner import load
 
 __all__ = ["vehicle_problem_for_bench", "paper_case", "jacobian_comparison"]
 
-#: before the parallel Jacobians (issue 10): the M = 400 Fig. 2 run with forward
+#: before the parallel Jacobians: the M = 400 Fig. 2 run with forward
 #: differences on one core of a quiet machine
 PAPER_CASE_BEFORE_S = 18.9
 
@@ -66,7 +66,7 @@ def paper_case(iterations: int = 400, results="results"):
         print(f"  {jac:>9} Jacobians, {th or threads} thread{'s' if (th or threads) > 1 else ''}: "
               f"wall time {wall:5.1f} s ({wall / iterations * 1e3:5.1f} ms per iteration), "
               f"J {res.history['cost'][0]:.6g} -> {res.cost:.6g}")
-    print(f"target <= 8 s with exact Jacobians; before the parallel Jacobians (issue 10): "
+    print(f"target <= 8 s with exact Jacobians; before the parallel Jacobians: "
           f"{PAPER_CASE_BEFORE_S} s with forward differences on one core "
           "(the paper: about 13 min in C on a 2 GHz Core Duo)")
     return walls
