@@ -223,3 +223,15 @@ def test_rerun_resumes_finished_cases_and_equals_an_uninterrupted_run(tmp_path, 
         for f in ra[k]:
             assert np.array_equal(ra[k][f], rb[k][f]), (k, f)
     assert not (tmp_path / "r" / store.PARTIAL).exists()
+
+
+def test_one_reach_for_positive_and_negative_costs():
+    from bptt.study import book
+    from bptt.study.compare import casadi as CC
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    # within 30 % of J_best = -2 means J <= -2 + 0.3 * 2 = -1.4 (not -2.6)
+    assert book.reach([3.0, -1.5, -1.9, -2.0], t, -2.0, 0.3) == (1, 1.0)
+    assert book.reach([3.0, 2.5, 2.1, 2.0], t, 2.0, 0.1) == (2, 2.0)
+    assert book.reach([3.0, 2.5], t[:2], 2.0, 0.1) == (None, None)
+    tr = {"cost": np.array([3.0, -1.5, -2.0]), "time": t[:3], "iteration": np.array([0, 4, 9])}
+    assert CC.reach(tr, -2.0, 0.3) == (4, 1.0)       # the solver's count, same test

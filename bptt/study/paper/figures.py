@@ -159,7 +159,8 @@ def speed_figure(runs, J_best, title=""):
 
 def draw_figures(results, R) -> dict:
     """Figs. 1–8 and the convergence plot of a paper run as PNG bytes, ``{file name: bytes}``;
-    ``results`` and the records ``R`` as :func:`bptt.study.store.load` returns them."""
+    ``results`` and the records ``R`` as :func:`bptt.study.store.load` returns them. A case
+    of another task than tracking (40) or roll (43) gets no figure here."""
     import io
 
     import matplotlib
@@ -180,7 +181,7 @@ def draw_figures(results, R) -> dict:
             runs.append(("no control", R[passive_name(c.mu)]))
         if c.task == "tracking":
             figs[c.name] = tracking_figure(runs, ref, steer=c.steer_signal, title=c.title)
-        else:
+        elif c.task == "roll":
             if c.actuators == "driver":      # Fig. 6: against the tracking driver of Fig. 1
                 runs = [("roll-minimising driver", R[c.name])] + [
                     ("tracking driver", R[o.name]) for o in CASES.values()
