@@ -201,9 +201,11 @@ def test_rerun_resumes_finished_cases_and_equals_an_uninterrupted_run(tmp_path, 
         seen.append(msg)
         if msg.startswith("[converged] Fig. 4"):
             raise Stop
+    # a figure of an earlier run in the same directory: stale once new records are in
+    store.Store(tmp_path / "r", create=True).commit({"fig1.png": b"earlier"})
     with pytest.raises(Stop):
         runner.run(str(tmp_path / "r"), log=log, **kw)
-    assert store.open_store(tmp_path / "r").files == []          # nothing committed yet
+    assert store.open_store(tmp_path / "r").files == ["fig1.png"]   # nothing committed yet
     again = []
     res = runner.run(str(tmp_path / "r"), log=again.append, **kw)
     read_back = [m for m in again if "finished before" in m]
@@ -223,6 +225,8 @@ def test_rerun_resumes_finished_cases_and_equals_an_uninterrupted_run(tmp_path, 
         for f in ra[k]:
             assert np.array_equal(ra[k][f], rb[k][f]), (k, f)
     assert not (tmp_path / "r" / store.PARTIAL).exists()
+    assert store.open_store(tmp_path / "r").files == ["results.json", "trajectories.npz"]
+    assert not (tmp_path / "r" / "fig1.png").exists()
 
 
 def test_one_reach_for_positive_and_negative_costs():

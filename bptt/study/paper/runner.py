@@ -279,10 +279,13 @@ def run(out="results", iterations=400, gd_iterations=4000, beta_max=1.0, ftol=1e
 
     flat = {f"{name}/{k}": np.asarray(v) for name, rec in recs.items() for k, v in rec.items()}
     files = {"results.json": store.json_bytes(results), "trajectories.npz": store.npz_bytes(flat)}
+    stale = []
     if figures:
         from .figures import draw_figures
         files.update(draw_figures(results, {n: dict(r) for n, r in recs.items()}))
-    st.commit(files)
+    else:               # figures of an earlier run would no longer show these records
+        stale = [n for n in st.files if n.endswith(".png")]
+    st.commit(files, remove=stale)
     parts.clear()
     log(f"wrote {st.path}: {', '.join(sorted(files))}; total {results['total_wall_time_s']} s")
     return results
