@@ -37,14 +37,9 @@ MANOEUVRE = "manoeuvre"
 
 
 def actuator_name(actuators) -> str:
-    """The actuator configuration's name as :data:`bptt.vehicle.ACTUATOR_CONFIGS` spells it
+    """The actuator configuration's name as :data:`bptt.vehicle.CONFIGURATIONS` spells it
     (case and spaces ignored)."""
-    key = {k.lower(): k for k in vehicle.ACTUATOR_CONFIGS}.get(
-        str(actuators).lower().replace(" ", ""))
-    if key is None:
-        raise ValueError(f"actuators must be one of {list(vehicle.ACTUATOR_CONFIGS)}, got "
-                         f"{actuators!r}")
-    return key
+    return vehicle.actuators.normalise(actuators)
 
 
 @dataclass(frozen=True)
@@ -114,7 +109,8 @@ class Case:
     @property
     def steer_signal(self) -> str:
         """The steering the case's controller acts on: ``"delta_r"`` with rear steering."""
-        return "delta_r" if vehicle.actuator_flags(self.actuators)[0] else "delta_f"
+        channels = vehicle.configuration(self.actuators).channels
+        return "delta_r" if any(ch.symbol == "delta_r" for ch in channels) else "delta_f"
 
     def build(self, setting: "Setting", delta_f=None, ref=None):
         """The discretised problem; ``delta_f`` the replayed steering, ``ref`` = dict(t, X, Y)
@@ -237,4 +233,5 @@ def passive(setting: Setting, mu, delta_f):
     """The uncontrolled car with the given front steering (same integrator)."""
     sim = vehicle.simulate(delta_f, tf=TF, dt=TAU, mu=mu, U0=setting.manoeuvre.U0,
                            actuators="none", params=setting.vp)
-    return record(sim.states, np.zeros((N, setting.manoeuvre.n_u)), sim.t, sim.p, "none")
+    return record(sim.states, vehicle.configuration("none").control_array(N), sim.t, sim.p,
+                  "none")

@@ -45,8 +45,12 @@ class Manoeuvre:
 
     #: the tasks this manoeuvre poses (the ``task`` of a case)
     tasks: tuple = ()
-    #: number of controls the costs and constraints are written for
-    n_u: int = 2
+
+    @property
+    def n_u(self) -> int:
+        """Columns of the control array: the vehicle's declared width
+        (:data:`bptt.vehicle.actuators.WIDTH`, the same for every configuration)."""
+        return vehicle.actuators.WIDTH
 
     def replace(self, **changes):
         """A copy with ``changes`` (checked as at construction)."""

@@ -40,6 +40,12 @@ __all__ = ["DoubleLaneChange", "reference_Y", "tracking_cost", "roll_cost",
 #: index of the driver's steering state s (appended after the car's 18 states)
 IS = vehicle.layout.N_STATES
 
+# the effort weights and bounds below are written for the two control columns the vehicle
+# declares; a wider control array needs them extended first
+if vehicle.actuators.WIDTH != 2:
+    raise ImportError(f"the double lane change is written for 2 control columns, the vehicle "
+                      f"declares {vehicle.actuators.WIDTH}")
+
 #: the manoeuvre's block of the parameter array, after the vehicle's part
 BLOCK = ParamLayout("manoeuvre")
 M_KX = BLOCK.add("K_x", "weight of (X - X_R)^2, eq. (40), 1/(m^2 s)")
