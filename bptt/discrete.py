@@ -133,6 +133,8 @@ class Discretization:
         _checks.check_memory(self.N, problem.n_x, problem.n_u)
         self.tau = problem.tf / self.N
         self.t = np.arange(self.N + 1) * self.tau
+        if problem.step_check is not None:
+            problem.step_check(self.tau, self.order)
         self.coefficients = adams_bashforth_coefficients(self.order)
         self.n_x, self.n_u = problem.n_x, problem.n_u
         self._fns = problem.functions()

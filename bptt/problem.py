@@ -120,6 +120,11 @@ class Problem:
         with central differences of the function it differentiates at the probe
         points; a mismatch is a ValueError naming the callable, the entry and both
         values. False skips this.
+    step_check : callable ``(tau, order)``, optional
+        Called by :func:`bptt.discretize` with the step ``tau = tf / N`` and the
+        Adams order ``k`` of eq. (15) before anything is computed on the grid, so a
+        model that knows its own stiffness can warn or refuse there (the vehicle's
+        :func:`bptt.vehicle.check_step_size`): a plain Python callable, not jitted.
 
     A Problem is immutable after construction (its arrays are read-only and its
     attributes cannot be set): discretisations and the checks above rely on it.
@@ -130,7 +135,7 @@ class Problem:
                  inequality=None, equality=None, final=None, inequality_weight=1e3,
                  equality_weight=1e3, final_weight=1e3, params=None,
                  dynamics_jacobian=None, running_cost_gradient=None, inequality_jacobian=None,
-                 equality_jacobian=None, check_derivatives=True):
+                 equality_jacobian=None, check_derivatives=True, step_check=None):
         self.x0 = _as_finite_vector(x0, "x0")
         if self.x0.size == 0:
             raise ValueError("x0 must have at least one state, got an empty array")
@@ -186,6 +191,10 @@ class Problem:
                             f"{check_derivatives!r}")
         if check_derivatives:
             _checks.check_derivatives(self)
+        if step_check is not None and not callable(step_check):
+            raise TypeError(f"step_check must be a callable (tau, order) or None, got "
+                            f"{type(step_check).__name__}")
+        self.step_check = step_check
         for name in ("x0", "params", "inequality_weight", "equality_weight", "final_weight"):
             getattr(self, name).flags.writeable = False
         self._frozen = True
@@ -226,7 +235,7 @@ class Problem:
     _FIELDS = ("dynamics", "x0", "tf", "n_u", "running_cost", "terminal_cost", "inequality",
                "equality", "final", "inequality_weight", "equality_weight", "final_weight",
                "params", "dynamics_jacobian", "running_cost_gradient", "inequality_jacobian",
-               "equality_jacobian")
+               "equality_jacobian", "step_check")
 
     def replace(self, **changes) -> "Problem":
         """A new, fully checked Problem with some constructor arguments changed, e.g.

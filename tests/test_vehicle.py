@@ -408,6 +408,24 @@ def test_step_warning_on_the_optimiser_path():
     assert v.check_step_size(0.003, 1, delta_f=steer, warn=False).stable
 
 
+def test_discretize_repeats_the_step_check_for_its_own_step_and_order():
+    """A problem made for Euler and then discretised with AB2 (or on another grid) is
+    checked again by discretize, through Problem(step_check=...), for what is used."""
+    import warnings
+    steer = lambda t: np.radians(2.0) * np.sin(np.pi * t / 3.0)   # noqa: E731
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StepStabilityWarning)
+        prob = v.make_problem(steer, tf=6.0, dt=0.003, order=1)
+        bptt.discretize(prob, 2000, order=1)            # judged once, when made
+        bptt.discretize(prob, 4000, order=2)            # 1.5 ms: stable for AB2
+    with pytest.warns(StepStabilityWarning, match="Adams-Bashforth order 2"):
+        bptt.discretize(prob, 2000, order=2)
+    with pytest.raises(TypeError, match="step_check must be a callable"):
+        prob.replace(step_check="yes")
+    with pytest.raises(TypeError, match="sets the Problem's step_check itself"):
+        v.make_problem(steer, step_check=print)
+
+
 def test_simulate_refuses_an_oversized_run_before_any_work(monkeypatch):
     """simulate(steer, tf=1e6) used to call the steering function 3.3e8 times in Python
     (about 30 min) before any memory check."""

@@ -107,15 +107,37 @@ def make_problem(delta_f, tf: float = 6.0, dt: float = 0.003, mu: float = 1.0,
     with (``bptt.discretize(problem, round(tf / dt), order=order)``): the step ``dt`` is
     checked for it on this car by :func:`check_step_size`, which warns
     (:class:`StepStabilityWarning`) before any optimisation if it is beyond the stability
-    limit. Extra keyword arguments (running_cost, terminal_cost, ...) go to the Problem.
+    limit. The problem also carries the check as its ``step_check``, so
+    :func:`bptt.discretize` repeats it for the step and order actually used (another
+    ``N``, or ``order=2`` on a problem made for order 1); each (step, order) is judged
+    once. Extra keyword arguments (running_cost, terminal_cost, ...) go to the Problem.
     Returns the :class:`bptt.Problem` (``N = round(tf / dt)`` steps, as ``vehicle_problem``
     of :mod:`bptt.study.manoeuvres` it returns the problem alone).
     """
     vp = VehicleParams() if params is None else params
-    prob = _problem(delta_f, tf, dt, mu, U0, actuators, vp, model, **problem_kwargs)
-    check_step_size(dt, order, U0=U0, mu=mu, actuators=actuators, params=vp, model=model,
-                    delta_f=prob.params, steps=_steps(tf, dt))
+    if "step_check" in problem_kwargs:
+        raise TypeError("make_problem sets the Problem's step_check itself (check_step_size)")
+    check = StepCheck(tf, U0=U0, mu=mu, actuators=actuators, params=vp, model=model)
+    prob = _problem(delta_f, tf, dt, mu, U0, actuators, vp, model, step_check=check,
+                    **problem_kwargs)
+    check.delta_f = prob.params
+    check(dt, order)
     return prob
+
+
+class StepCheck:
+    """A vehicle problem's ``step_check`` (see :class:`bptt.Problem`): runs
+    :func:`check_step_size` for each ``(tau, order)`` a discretisation asks for, once."""
+
+    def __init__(self, tf, **kw):
+        self.tf, self.kw, self.delta_f, self.seen = float(tf), kw, None, set()
+
+    def __call__(self, tau, order):
+        key = (float(f"{tau:.12g}"), int(order))   # tf / N and dt agree to rounding
+        if key not in self.seen:
+            self.seen.add(key)
+            check_step_size(tau, order, delta_f=self.delta_f,
+                            steps=max(1, int(round(self.tf / tau))), **self.kw)
 
 
 def _problem(delta_f, tf, dt, mu, U0, actuators, vp, model, **problem_kwargs):
