@@ -167,8 +167,10 @@ def run_grid(grid, out, workers=2, scheduler=None, progress=True, retries=2, bod
                 _run_inprocess(g, out, todo, finished, body, prog, summary)
             else:
                 if client is None:
+                    tc = time.perf_counter()
                     cluster = _local_cluster(workers)
                     own_client = client = _client_of(cluster)
+                    summary["cluster_start_s"] = round(time.perf_counter() - tc, 3)
                 _run_dask(client, g, out, todo, finished, body, retries, prog, summary)
         except KeyboardInterrupt:
             summary["interrupted"] = True
@@ -198,6 +200,9 @@ def _summary_line(s):
     if s["invalid"]:
         parts.append(f"{s['invalid']} invalid file(s) redone")
     left = s["tasks"] - s["skipped"] - s["done"] - s["failed"]
+    if s["warm_s"]:
+        parts.append("warm-up " + ", ".join(f"{v:.1f} s" for v in s["warm_s"].values())
+                     + " per worker")
     head = f"map {s['grid']}: " + ("interrupted: " if s["interrupted"] else "")
     tail = f"; {left} left (rerun the same command to resume)" if left else ""
     return head + ", ".join(parts) + f" in {s.get('wall_s', 0.0):.1f} s" + tail
