@@ -249,3 +249,20 @@ def test_out_of_another_grid_refused(reference, tmp_path):
     from bptt.study.map import StoreError
     with pytest.raises(StoreError, match="use another --out"):
         run_grid("tiny", out, workers=0, **_quiet())
+
+
+def test_projection_schedule():
+    from bptt.study.map.scale import project
+    # one driver of 2 s, four dependants of 1 s: on 2 workers 2 + 2 = 4 s, on 4 workers 3 s
+    deps = [("d", 1.0)] * 4
+    assert project({"d": 2.0}, deps, 2)["wall_s"] == pytest.approx(4.0)
+    assert project({"d": 2.0}, deps, 4)["wall_s"] == pytest.approx(3.0)
+    assert project({"d": 2.0}, deps, 4)["critical_path_s"] == pytest.approx(3.0)
+    # two drivers: the dependants of the quick one run while the slow one still solves
+    r = project({"a": 1.0, "b": 5.0}, [("a", 1.0)] * 4 + [("b", 1.0)], 2)
+    assert r["wall_s"] == pytest.approx(6.0)
+    # the per-task costs bound it from below when they dominate
+    assert project({"d": 0.0}, [("d", 0.0)] * 99, 512, per_task_s=0.01)["wall_s"] == \
+        pytest.approx(1.0)
+    assert project({"d": 0.0}, [("d", 0.0)] * 99, 512, writer_s=0.02)["wall_s"] == \
+        pytest.approx(2.0)
