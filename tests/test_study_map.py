@@ -21,7 +21,7 @@ pytest.importorskip("xarray")
 import cloudpickle  # noqa: E402
 
 from bptt.study.map import GridError, get_grid, load, run_grid  # noqa: E402
-from bptt.study.map.engine import _local_cluster  # noqa: E402
+from bptt.study.map.engine import local_cluster  # noqa: E402
 from bptt.study.map.store import read_task, scan  # noqa: E402
 from bptt.study.map.task import solve, spec  # noqa: E402
 
@@ -53,7 +53,7 @@ def assert_same(a, b):
 @pytest.fixture(scope="module")
 def client():
     from distributed import Client
-    cluster = _local_cluster(2)
+    cluster = local_cluster(2)
     c = Client(cluster, set_as_default=False)
     yield c
     c.close()
@@ -99,7 +99,8 @@ def _cli(*args, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
-def test_kill_and_resume(reference, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_kill_and_resume(reference, tmp_path, sig):
     out = str(tmp_path / "study")
     p = _cli("--grid", "tiny", "--workers", "0", "--out", out, "--no-progress")
     tasks = os.path.join(out, "tasks")
@@ -109,8 +110,10 @@ def test_kill_and_resume(reference, tmp_path):
         if len(done) >= 3 or p.poll() is not None:
             break
         time.sleep(0.05)
-    p.send_signal(signal.SIGKILL)
-    p.wait()
+    p.send_signal(sig)
+    stdout, _ = p.communicate(timeout=120)
+    if sig == signal.SIGINT:   # the client stops cleanly, says so, and exits 130
+        assert p.returncode == 130 and "interrupted" in stdout, stdout
     done = [f for f in os.listdir(tasks) if f.endswith(".npz")]
     assert 3 <= len(done) < 7, f"kill came too late to test resume ({len(done)} done)"
     valid = [f for f in done if read_task(os.path.join(tasks, f)) is not None]

@@ -19,7 +19,7 @@ from .grid import get_grid
 from .store import prepare, scan, write_task
 from .task import STEER_KEYS, solve
 
-__all__ = ["run_grid", "StudyError", "connect", "warm"]
+__all__ = ["run_grid", "StudyError", "connect", "warm", "local_cluster", "run_task"]
 
 
 class StudyError(RuntimeError):
@@ -85,7 +85,9 @@ def connect(address, timeout=10):
         raise StudyError(f"--scheduler {address}: no dask scheduler reachable ({msg[:160]})")
 
 
-def _local_cluster(n):
+def local_cluster(n):
+    """A LocalCluster of ``n`` single-threaded worker processes (nannies restart a
+    killed one), numba's cache directory shared."""
     from distributed import LocalCluster
     # one core per worker: numba and BLAS single-threaded (set before the worker imports them)
     env = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
@@ -168,7 +170,7 @@ def run_grid(grid, out, workers=2, scheduler=None, progress=True, retries=2, bod
             else:
                 if client is None:
                     tc = time.perf_counter()
-                    cluster = _local_cluster(workers)
+                    cluster = local_cluster(workers)
                     own_client = client = _client_of(cluster)
                     summary["cluster_start_s"] = round(time.perf_counter() - tc, 3)
                 _run_dask(client, g, out, todo, finished, body, retries, prog, summary)

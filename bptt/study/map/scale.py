@@ -68,10 +68,10 @@ def overhead(workers, n=200):
     LocalCluster of ``workers``, and the time to commit one typical task file (s)."""
     from distributed import Client, as_completed
 
-    from .engine import _local_cluster
+    from .engine import local_cluster
     from .store import write_task
     from .task import SCALARS
-    cluster = _local_cluster(workers)
+    cluster = local_cluster(workers)
     client = Client(cluster, set_as_default=False)
     try:
         client.submit(_noop, -1, pure=False).result()
