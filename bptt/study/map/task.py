@@ -77,7 +77,7 @@ def task_id(s) -> str:
 
 
 def _setting(s):
-    from ...reproduce.cases import Setting
+    from ..case import Setting
     # one thread per task: a worker process is one core; results do not depend on it
     st = Setting(iterations=s["method"]["dy_iter"], beta_max=s["method"]["beta_max"],
                  threads=1)
@@ -127,8 +127,8 @@ def solve(s, steer=None):
 
 
 def _solve(s, steer):
-    from ...reproduce.cases import N, build, passive, record
-    from ...reproduce.claims import corridor_metrics, metrics
+    from ..case import N, build, passive, record
+    from ..paper.claims import corridor_metrics, metrics
     st = _setting(s)
     man = st.manoeuvre
     t = st.t
