@@ -8,7 +8,9 @@ the same road:
 - ``roll``: the fall of the peak roll angle, ``1 - peak_roll / peak_roll(passive)``
   (the roll task of eq. (43)).
 
-Only tasks with ``status == "ok"`` count; a failed or missing task is NaN.
+Only tasks with ``status == "ok"`` count; a failed or missing task is NaN, and so
+is a cell where the passive car is already within :data:`FLOOR` of the target (on
+the dry road the ``dlc`` cells replay the driver's own steering: nothing to gain).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ OPERATING_POINTS = (("dlc", 0.6, 22.0, "Figs. 2-5: tracking on a wet road"),
 
 #: manoeuvre -> the variable its gain is measured on
 MERIT = {"dlc": "rms_ey_m", "roll": "peak_roll_deg"}
+#: below this passive figure (1 cm RMS, 0.01 deg) a relative gain means nothing
+FLOOR = {"dlc": 0.01, "roll": 0.01}
 
 
 def gain(ds):
@@ -34,7 +38,8 @@ def gain(ds):
     for man in ds.manoeuvre.values:
         d = ds.sel(manoeuvre=man)
         v = d[MERIT[str(man)]].where(d.status == "ok")
-        parts.append(1.0 - v / v.sel(configuration="passive"))
+        base = v.sel(configuration="passive")
+        parts.append(1.0 - v / base.where(base >= FLOOR[str(man)]))
     return xr.concat(parts, dim=ds.manoeuvre)
 
 
@@ -66,7 +71,7 @@ def heatmaps(ds, manoeuvre, ax_row=None):
                            shading="flat")
         for i, m in enumerate(mu):
             for j, s in enumerate(v):
-                txt = "x" if not np.isfinite(z[i, j]) else f"{100 * z[i, j]:.0f}"
+                txt = "-" if not np.isfinite(z[i, j]) else f"{100 * z[i, j]:.0f}"
                 ax.text(s, m, txt, ha="center", va="center", fontsize=7)
         for man, m0, v0, _ in OPERATING_POINTS:
             if man == manoeuvre:
