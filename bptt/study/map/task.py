@@ -178,7 +178,7 @@ def _solve(s, steer):
                   dy_iterations=float(dy.history["cost"].size - 1))
         # "no_progress" from a start already at the optimum (mu = 1 replays the
         # driver's own path: J(0) = 0) is a result; a non-finite cost is not
-        if res.status == "diverged" or not math.isfinite(sc["J"]):
+        if str(res.status) in ("diverged", "non_finite") or not math.isfinite(sc["J"]):
             raise FloatingPointError(f"the solve ended {res.status}: {res.message}")
     arrays = {k: np.asarray(rec[k], float) for k in TRAJ_KEYS}
     arrays["u"] = np.asarray(rec["u"], float)
@@ -187,4 +187,4 @@ def _solve(s, steer):
     if kind == "driver":   # what the dependants replay, at full resolution
         arrays.update({"steer_" + k: np.asarray(rec[k], float) for k in STEER_KEYS})
     return {"scalars": sc, "arrays": arrays, "message": msg,
-            "solver_status": "simulated" if hist is None else res.status}
+            "solver_status": "simulated" if hist is None else str(res.status)}
