@@ -19,6 +19,7 @@ point) stays the adjoint's.
 import numpy as np
 from numba import njit, types
 
+from . import _boxqp
 from ._signatures import FINAL_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC, VECTOR_FN, float64, int64
 
 _EPS = np.finfo(np.float64).eps
@@ -383,6 +384,33 @@ def _solve_step(Qu, Qux, Quu, reg, S, L, k, Kg, col):
 
 
 @njit
+def _solve_box_step(Qu, Qux, Quu, reg, lo, hi, S, L, k, Kg, col, idx, free, Lf, grad, step,
+                    trial):
+    """Control-limited step (Tassa, Mansard & Todorov 2014): ``k`` from the box QP
+    ``min 0.5 k^T Q~_uu k + Q_u^T k``, ``lo <= k <= hi`` (warm start: ``k`` on entry),
+    ``K_f = -Q~_ff^-1 Q_ux,f`` on the free controls, zero rows on the clamped ones.
+    False if ``Q~_uu`` is not positive definite (then raise ``mu``, as unbounded)."""
+    m, n = Qux.shape
+    for r in range(m):
+        for c in range(m):
+            S[r, c] = 0.5 * (Quu[r, c] + Quu[c, r])
+        S[r, r] += reg
+    if not _cholesky(S, L):
+        return False
+    nf = _boxqp.solve(S, Qu, lo, hi, k, idx, free, Lf, grad, step, trial)
+    if nf < 0:
+        return False
+    Kg[:, :] = 0.0
+    for c in range(n):
+        for a in range(nf):
+            col[a] = -Qux[idx[a], c]
+        _boxqp.solve_free(Lf, nf, col)
+        for a in range(nf):
+            Kg[idx[a], c] = col[a]
+    return True
+
+
+@njit
 def _predicted_active(g0, gz, wg, tau, k, unbounded, n, Qx, Qu, Qxx, Qux, Quu):
     """Add ``tau K_g (g + g_z dz)^2`` to the Q model for every inequality with
     ``g < 0`` now but ``g + g_u k > 0`` after the step ``k`` (``unbounded``:
@@ -421,9 +449,9 @@ def _predicted_active(g0, gz, wg, tau, k, unbounded, n, Qx, Qu, Qxx, Qux, Quu):
 
 
 @njit(int64(VECTOR_FN, int64, RVEC, float64, float64, MAT, MAT, _T3, _T3, _T3, RVEC, MAT, _T3,
-            VEC, MAT, MAT, _T3, VEC), cache=True)
+            VEC, MAT, MAT, _T3, VEC, MAT, MAT), cache=True)
 def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, VxxN, KFF, KFB,
-            dV):
+            dV, LO, HI):
     """Backward Riccati sweep of iLQR / DDP for the Euler map ``x+ = x + tau phi``.
 
     With ``A = I + tau X(i)``, ``B = tau U(i)`` (eq. (36)) and the stage cost
@@ -442,6 +470,11 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
     ``dV = [sum k.Q_u, sum k^T Q_uu k / 2]``: the model change of a step
     ``alpha`` is ``alpha dV[0] + alpha^2 dV[1]``. Returns -1, or the step at
     which ``Q~_uu`` is not positive definite (then raise ``mu``).
+
+    Control bounds ``LO <= u <= HI`` (N x m each; 0 rows: none) make the step a
+    box QP per step (:func:`_solve_box_step`, warm-started from ``KFF[i]`` on
+    entry, the previous sweep's feed-forward) with feedback on the free controls
+    only; ``V`` is updated by the same formulas with that ``k, K``.
     """
     N, m = U.shape
     n = Xs.shape[1]
@@ -467,6 +500,10 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
     QK = np.empty((m, n))   # Q_uu K
     z = np.empty(nv)
     p = p_in.copy()
+    bounded = LO.shape[0] > 0
+    idx, free, Lf, grad, step, trial = _boxqp.scratch(m if bounded else 0)
+    dlo = np.empty(m)
+    dhi = np.empty(m)
     if second_order:
         ia, ib, ha, hb, vals = _stencil_arrays(nv)
     else:
@@ -510,8 +547,17 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
                 Qux[r, c] += H[n + r, c]
             for c in range(m):
                 Quu[r, c] += H[n + r, n + c]
+        if bounded:
+            for r in range(m):
+                dlo[r] = LO[i, r] - U[i, r]
+                dhi[r] = HI[i, r] - U[i, r]
+                k[r] = KFF[i, r]
         for attempt in range(2):
-            ok = _solve_step(Qu, Qux, Quu, mu * tau, S, L, k, Kg, col)
+            if bounded:
+                ok = _solve_box_step(Qu, Qux, Quu, mu * tau, dlo, dhi, S, L, k, Kg, col, idx,
+                                     free, Lf, grad, step, trial)
+            else:
+                ok = _solve_step(Qu, Qux, Quu, mu * tau, S, L, k, Kg, col)
             # an inequality that is inactive now but that the step would violate enters
             # the model with its Gauss-Newton penalty term (predicted active set), once;
             # with no curvature yet (not PD) the step would go along -Q_u without bound
@@ -561,11 +607,15 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
     return -1
 
 
-@njit(int64(VECTOR_FN, RVEC, VEC, float64, float64, MAT, MAT, MAT, _T3, MAT, MAT), cache=True)
-def rollout(phi, p_in, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw):
+@njit(int64(VECTOR_FN, RVEC, VEC, float64, float64, MAT, MAT, MAT, _T3, MAT, MAT, MAT, MAT),
+      cache=True)
+def rollout(phi, p_in, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw, LO, HI):
     """Closed-loop forward pass ``u(i) = ubar(i) + alpha k(i) + K(i) (x(i) - xbar(i))``,
-    ``x(i+1) = x(i) + tau phi(x(i), u(i), t_i)``. Writes ``Unew`` (and the states
-    ``Xw``); returns -1, or the first step with a non-finite state."""
+    ``x(i+1) = x(i) + tau phi(x(i), u(i), t_i)``, with ``u(i)`` clamped into
+    ``[LO(i), HI(i)]`` when bounded (``LO``, ``HI`` with N rows; 0 rows: none).
+    Writes ``Unew`` (and the states ``Xw``); returns -1, or the first step with a
+    non-finite state."""
+    bounded = LO.shape[0] > 0
     N, m = Ubar.shape
     n = x0.size
     p = p_in.copy()
@@ -576,6 +626,8 @@ def rollout(phi, p_in, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw):
             acc = Ubar[i, j] + alpha * KFF[i, j]
             for r in range(n):
                 acc += KFB[i, j, r] * (Xw[i, r] - Xbar[i, r])
+            if bounded:
+                acc = min(max(acc, LO[i, j]), HI[i, j])
             Unew[i, j] = acc
         for r in range(n):
             xc[r] = Xw[i, r]
@@ -591,11 +643,14 @@ def rollout(phi, p_in, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw):
     return -1
 
 
-@njit(float64(float64, _T3, _T3, MAT, _T3, MAT), cache=True)
-def slope(tau, XJ, UJ, KFF, KFB, G):
+@njit(float64(float64, _T3, _T3, MAT, _T3, MAT, MAT, MAT, MAT), cache=True)
+def slope(tau, XJ, UJ, KFF, KFB, G, Ubar, LO, HI):
     """``dJ/dalpha`` at ``alpha = 0`` of the closed-loop rollout: ``sum_i G(i) . du(i)``
     with ``du(i) = k(i) + K(i) dx(i)``, ``dx(i+1) = dx(i) + tau (X(i) dx(i) + U(i) du(i))``
-    (the linearised map of eq. (36)), ``G`` the adjoint gradient."""
+    (the linearised map of eq. (36)), ``G`` the adjoint gradient. With bounds
+    (``LO``, ``HI`` with N rows) the one-sided derivative of the clamp: a ``du``
+    pushing a control ``Ubar`` on its bound outward is zero."""
+    bounded = LO.shape[0] > 0
     N, n1, m = UJ.shape
     n = n1 - 1
     dx = np.zeros(n)
@@ -607,6 +662,9 @@ def slope(tau, XJ, UJ, KFF, KFB, G):
             acc = KFF[i, j]
             for r in range(n):
                 acc += KFB[i, j, r] * dx[r]
+            if bounded and ((acc < 0.0 and Ubar[i, j] <= LO[i, j]) or
+                            (acc > 0.0 and Ubar[i, j] >= HI[i, j])):
+                acc = 0.0
             du[j] = acc
             D += G[i, j] * acc
         for r in range(n):

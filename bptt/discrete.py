@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import _checks
+from . import _bounds, _checks
 from ._checks import NonFiniteError
 from . import _kernels as K
 from .adams import adams_bashforth_coefficients, check_order, cost_weights
@@ -137,6 +137,8 @@ class Discretization:
             problem.step_check(self.tau, self.order)
         self.coefficients = adams_bashforth_coefficients(self.order)
         self.n_x, self.n_u = problem.n_x, problem.n_u
+        #: control bounds on the grid, (N, n_u) each, or None (Problem(u_bounds=...))
+        self.u_lower, self.u_upper = _bounds.on_grid(problem.u_bounds, self.t[:-1], self.n_u)
         self._fns = problem.functions()
         self._derivs = problem.derivatives()
         # the kernels' own writable copies (the Problem's arrays are read-only)

@@ -55,6 +55,20 @@ One iteration
 With ``mu = 0`` on a linear–quadratic problem the first step is the exact
 discrete optimum (the Riccati solution).
 
+Control bounds
+--------------
+With ``Problem(u_bounds=(lo, hi))`` both methods are control-limited DDP
+(Tassa, Mansard & Todorov 2014): the step of each grid point solves the box QP
+``min 0.5 k^T Q~_uu k + Q_u^T k``, ``lo - u <= k <= hi - u`` (projected Newton,
+:mod:`bptt._boxqp`, warm-started from the previous sweep's ``k``), the feedback
+``K`` acts on the free controls only (clamped rows zero), and the forward pass
+clamps ``u + alpha k + K dx`` into the box. Every iterate is feasible (``u0`` is
+first clipped into the box). The bounds replace, not add to, penalties:
+declare an actuator limit either as ``u_bounds`` or as an inequality of eq. (4).
+``grad_norm`` is then that of the *projected* gradient (entries pushing a
+control on its bound outward set to zero), zero exactly at a KKT point; the
+stopping tests use it. Without bounds every result is bitwise as before.
+
 Iterations are Newton-like where the model is good: iLQR needs 3 on the
 18-state oscillator chain, DDP 4 on parallel reactions (to 1e-6). Where the
 cost has no curvature in ``u`` along a singular arc (catalyst mixing), both
@@ -65,6 +79,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _bounds
 from . import _ilqr_kernels as IK
 from .discrete import Discretization, NonFiniteError
 from .result import OptimizeResult, Record, make_result, progress_bar
@@ -84,7 +99,8 @@ def ilqr(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, call
     disc : Discretization
         Must have ``order = 1`` (explicit Euler); raises ``ValueError`` otherwise.
     u0 : array (N, n_u)
-        Initial control.
+        Initial control (clipped into ``disc.u_lower <= u <= disc.u_upper`` when
+        the problem has ``u_bounds``).
     max_iter : int
         Number of iterations (backward sweep + line search; a rejected line
         search counts as one).
@@ -181,7 +197,13 @@ class _Model:
         self.HZ = np.empty((N, n + m, n + m))
         self.G0, self.GZ = np.zeros((N, pr.n_g)), np.zeros((N, pr.n_g, n + m))
         self.Vxx = np.empty((n, n))
-        self.KFF, self.KFB = np.empty((N, m)), np.empty((N, m, n))
+        # KFF starts at zero: with bounds it is the box QP's warm start
+        self.KFF, self.KFB = np.zeros((N, m)), np.empty((N, m, n))
+        self.lo, self.hi = disc.u_lower, disc.u_upper
+        self.bounded = self.lo is not None
+        # writable copies for the kernels (0 rows: unbounded)
+        self.LO = np.array(self.lo) if self.bounded else np.empty((0, m))
+        self.HI = np.array(self.hi) if self.bounded else np.empty((0, m))
         self.dV = np.empty(2)
         self.G = np.empty((N, m))
 
@@ -210,17 +232,22 @@ class _Model:
         tr = self.tr
         st = IK.riccati(self.fns[0], self.second_order, self.p, self.tau, float(mu), tr.x,
                         tr.u, self.XJ, self.UJ, self.HZ, self.w[0], self.G0, self.GZ, self.Vx,
-                        self.Vxx, self.KFF, self.KFB, self.dV)
+                        self.Vxx, self.KFF, self.KFB, self.dV, self.LO, self.HI)
         return st < 0
 
     def slope(self):
         """dJ/dalpha of the closed-loop step at alpha = 0 (Armijo's reference)."""
-        return IK.slope(self.tau, self.XJ, self.UJ, self.KFF, self.KFB, self.G)
+        return IK.slope(self.tau, self.XJ, self.UJ, self.KFF, self.KFB, self.G, self.tr.u,
+                        self.LO, self.HI)
+
+    def projected_gradient(self):
+        """The adjoint gradient, projected on the box (itself without bounds)."""
+        return _bounds.projected_gradient(self.G, self.tr.u, self.lo, self.hi)
 
     def rollout(self, alpha, U, X):
         tr = self.tr
         return IK.rollout(self.fns[0], self.p, tr.x[0].copy(), self.tau, float(alpha), tr.u,
-                          tr.x, self.KFF, self.KFB, U, X) < 0
+                          tr.x, self.KFF, self.KFB, U, X, self.LO, self.HI) < 0
 
 
 class _Mu:
@@ -241,7 +268,7 @@ class _Mu:
 
 def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
     o = _options(disc, max_iter, tol, options)
-    u = disc.check_u(u0).copy()
+    u = _bounds.project(disc.check_u(u0), disc.u_lower, disc.u_upper).copy()
     try:
         tr = disc.trajectory(u)
     except NonFiniteError as exc:
@@ -250,7 +277,7 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
     if not model.linearize(tr):
         raise NonFiniteError("u0 gives non-finite Jacobians or Hessians")
     J, n_eval = tr.cost, 1
-    gn = g0 = float(np.linalg.norm(model.G))
+    gn = g0 = float(np.linalg.norm(model.projected_gradient()))
     mu = _Mu(o["mu0"], o["mu_min"], o["mu_max"], o["mu_factor"])
     rec = Record(tr.u.ravel(), J, g0, extra=("reg",), reg=mu.mu)
     floor = -DIVERGENCE_FACTOR * max(abs(J), 1.0)
@@ -263,7 +290,8 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
         # when mu has to grow, start where the gradient part of the step, G / (mu tau), moves
         # no control by more than max(1, |u|_max): with no curvature in some direction the
         # step there is set by mu alone
-        return np.max(np.abs(model.G)) / (disc.tau * max(1.0, np.max(np.abs(model.tr.u))))
+        return (np.max(np.abs(model.projected_gradient()))
+                / (disc.tau * max(1.0, np.max(np.abs(model.tr.u)))))
 
     def regularised_sweep():
         while not model.sweep(mu.mu):
@@ -277,6 +305,15 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
             # the sweep's gradient comes from the same Jacobians: check it against the
             # Discretization's adjoint and the cost itself before claiming a stationary point
             G_adj = disc.gradient(model.tr.u)
+            if model.bounded and np.any(G_adj != 0.0):
+                P = _bounds.projected_gradient(G_adj, model.tr.u, model.lo, model.hi)
+                if np.any(P != 0.0):
+                    return Status.NO_PROGRESS, zero_gradient_message(
+                        float(np.max(np.abs(P))), it)
+                return Status.CONVERGED, (
+                    f"converged: the projected gradient is exactly zero after {it} iterations "
+                    f"(every nonzero entry of the adjoint's gradient pushes a control on its "
+                    f"bound outward: a KKT point)")
             slope = (float(np.max(np.abs(G_adj))) if np.any(G_adj != 0.0) else
                      zero_gradient_refuted(lambda w: disc.cost(w.reshape(u.shape)),
                                            model.tr.u.ravel(), J))
@@ -343,7 +380,7 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
             swept = regularised_sweep()
             continue
         tr, J = tr_new, tr_new.cost
-        gn = float(np.linalg.norm(model.G))
+        gn = float(np.linalg.norm(model.projected_gradient()))
         rec.take(tr.u.ravel(), J)
         rec.add(J, gn, accepted, np.nan, True, reg=mu_used)
         bar.set_postfix(J=f"{J:.10g}", refresh=False)

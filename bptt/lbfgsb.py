@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _bounds
 from .discrete import NonFiniteError
 from .result import Objective, Record, make_result, progress_bar, stall_message
 from .status import Status, zero_gradient_message, zero_gradient_refuted
@@ -49,13 +50,27 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, ftol: float = 0.0,
     precision), else ``"no_progress"``, or ``"non_finite"`` if it met NaN/inf;
     a cost below ``-1e8 max(|J0|, 1)`` is ``"diverged"`` (unbounded below).
     ``max_iter = 0`` returns ``u0`` without a step.
+
+    Control bounds of the problem (``Problem(u_bounds=...)``, on the grid
+    ``disc.u_lower``, ``disc.u_upper``) go to scipy's ``bounds=``: ``u0`` is
+    clipped into the box, every iterate stays in it, and ``grad_norm`` and the
+    tests above use the *projected* gradient (entries pushing a control on its
+    bound outward set to zero; zero exactly at a KKT point).
     """
     from scipy.optimize import minimize as sp_minimize
 
     _check(max_iter, gtol, ftol, window, maxcor)
     obj = Objective(disc)
+    lo, hi = getattr(disc, "u_lower", None), getattr(disc, "u_upper", None)
+    if lo is not None:
+        u0 = _bounds.project(disc.check_u(u0), lo, hi)
+        lo, hi = lo.ravel(), hi.ravel()
+
+    def pg(wv, gv):
+        return _bounds.projected_gradient(gv, wv, lo, hi)
+
     w, J, g = obj.start(u0)
-    g0 = float(np.linalg.norm(g))
+    g0 = float(np.linalg.norm(pg(w, g)))
     rec = Record(w, J, g0)
     if max_iter == 0:
         return make_result(disc, rec, Status.MAX_ITER, "reached max_iter = 0", 0, obj.n_eval,
@@ -87,7 +102,7 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, ftol: float = 0.0,
         if Jv < state["J"]:             # non-finite trials before a decrease do not matter
             state["why"] = None
         state["J"] = min(state["J"], Jv)
-        gn = float(np.linalg.norm(gv))
+        gn = float(np.linalg.norm(pg(wk, gv)))
         rec.add(Jv, gn, np.nan, np.nan, True)
         bar.update(1)
         if Jv < floor:
@@ -105,19 +120,23 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, ftol: float = 0.0,
     opts = {"maxiter": max_iter, "maxfun": 20 * max_iter + 20, "ftol": 0.0,
             "gtol": max(gtol * g0 / np.sqrt(w.size), 0.0) if gtol > 0 else 0.0,
             "maxcor": int(maxcor)}
-    res = sp_minimize(fun, w, jac=True, method="L-BFGS-B", callback=cb, options=opts)
+    bounds = None if lo is None else np.column_stack([lo, hi])
+    res = sp_minimize(fun, w, jac=True, method="L-BFGS-B", callback=cb, options=opts,
+                      bounds=bounds)
     bar.close()
     rec.best_w, rec.best_J = res.x.copy(), disc.cost(res.x.reshape(obj.shape))
     nit = int(res.nit)
     if state["stop"] is not None:
         status, message = state["stop"]
     else:
-        status, message = _final_status(obj, rec, res, last, state["why"], nit, max_iter, gtol)
+        status, message = _final_status(obj, rec, res, last, state["why"], nit, max_iter, gtol,
+                                        pg)
     return make_result(disc, rec, status, message, nit, obj.n_eval, "l-bfgs-b")
 
 
-def _final_status(obj, rec, res, last, why, nit, max_iter, gtol):
-    """The stated tests on scipy's final iterate (scipy's own claim is only reported)."""
+def _final_status(obj, rec, res, last, why, nit, max_iter, gtol, pg):
+    """The stated tests on scipy's final iterate (scipy's own claim is only reported);
+    ``pg(w, g)`` projects a gradient on the box (identity without bounds)."""
     scipy_says = f"scipy: {res.message}"
     w = res.x
     if np.array_equal(last["w"], w):
@@ -128,7 +147,14 @@ def _final_status(obj, rec, res, last, why, nit, max_iter, gtol):
         except NonFiniteError as exc:
             return Status.NON_FINITE, (f"stopped at iteration {nit}: the final iterate has a "
                                        f"non-finite gradient ({exc}); {scipy_says}")
+    full = gv
+    gv = pg(w, gv)
     gn, g0 = float(np.linalg.norm(gv)), rec.g0
+    if gn == 0.0 and np.any(full != 0.0):
+        return Status.CONVERGED, (
+            f"converged: the projected gradient is exactly zero after {nit} iterations "
+            f"(every nonzero gradient entry pushes a control on its bound outward: a KKT "
+            f"point)")
     if gn == 0.0:
         slope = zero_gradient_refuted(obj.cost, w, rec.best_J)
         if slope is not None:

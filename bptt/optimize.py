@@ -112,6 +112,27 @@ def _check(disc, method, max_iter, gtol, ftol, window, callback, options):
     return name
 
 
+#: methods that honour Problem(u_bounds=...) as bounds
+BOUNDED_METHODS = ("l-bfgs-b", "ilqr", "ddp")
+
+
+def _check_bounds(disc, name):
+    """A bounded problem only for the methods that honour the bounds: the paper's CG/GD
+    loop (and controls held over blocks) would ignore them, so they are refused."""
+    inner = disc if isinstance(disc, Discretization) else getattr(disc, "disc", None)
+    if getattr(inner, "u_lower", None) is None:
+        return
+    if not isinstance(disc, Discretization):
+        raise ValueError(f"disc: {type(disc).__name__} does not carry the problem's u_bounds; "
+                         f"use the Discretization itself, or a Problem without u_bounds")
+    if name not in BOUNDED_METHODS:
+        raise ValueError(
+            f"method {name!r} does not honour the problem's u_bounds (only "
+            f"{', '.join(BOUNDED_METHODS)} do); for the paper's methods write the limits as "
+            f"inequality penalties of eq. (8) on a Problem without u_bounds "
+            f"(problem.replace(u_bounds=None, inequality=...))")
+
+
 def _step_name(step):
     return type(step).__name__ if isinstance(step, StepRule) else step
 
@@ -166,6 +187,11 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
           ``"reject"`` (default) discards it, shrinks eta by ``d--`` and
           restarts from ``-g``.
 
+        A problem with ``u_bounds`` (:class:`bptt.Problem`) is accepted only by
+        ``"l-bfgs-b"``, ``"ilqr"`` and ``"ddp"``, which keep every iterate in the
+        box; the paper's methods refuse it (they would ignore the bounds: write the
+        limits as the penalties of eq. (8) for them).
+
         ``"l-bfgs-b"``: ``maxcor`` (20). ``"ilqr"``/``"ddp"``: ``tol``, ``mu0``,
         ``mu_min``, ``mu_max``, ``mu_factor``, ``armijo``, ``max_halvings``
         (see :func:`bptt.ilqr.ilqr`).
@@ -179,6 +205,7 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
         per-iteration ``history``.
     """
     name = _check(disc, method, max_iter, gtol, ftol, window, callback, options)
+    _check_bounds(disc, name)
     if name in ("l-bfgs-b", "ilqr", "ddp"):
         return _beyond_the_paper(name, disc, u0, max_iter, gtol, ftol, window, callback,
                                  progress, options)

@@ -17,7 +17,7 @@ import numbers
 
 import numpy as np
 
-from . import _checks
+from . import _bounds, _checks
 from . import _signatures as sig
 
 __all__ = ["Problem"]
@@ -103,6 +103,16 @@ class Problem:
         ``dF0 + sum 2 K_h h dh + sum 2 K_g g H+(g) dg``; a piece (F0, the equality
         or the inequality penalty) without its derivative is differentiated by
         central differences. Each needs the function it differentiates.
+    u_bounds : pair ``(lo, hi)``, optional
+        Control bounds ``lo <= u(t) <= hi`` as *bounds* (beyond the paper, which
+        writes actuator limits as the inequality penalties of eq. (8)). Each
+        side: a float, an array ``(n_u,)``, an array ``(N, n_u)`` (one row per
+        grid step ``t_i = i tau``, checked when discretised) or a callable
+        ``t -> float or (n_u,)`` evaluated on the grid; ``-inf``/``+inf`` leave a
+        side open, NaN is refused, ``lo <= hi`` is required. Honoured by
+        ``"ilqr"``, ``"ddp"`` (box QP per step) and ``"l-bfgs-b"``; the paper's
+        CG/GD methods reject a bounded problem. The discretisation exposes them as
+        ``u_lower``, ``u_upper`` (N, n_u).
 
     All callables must be ``@numba.njit`` functions taking C-contiguous
     float64 arrays (and ``t`` a float64) and returning a float64 or a fresh
@@ -135,7 +145,8 @@ class Problem:
                  inequality=None, equality=None, final=None, inequality_weight=1e3,
                  equality_weight=1e3, final_weight=1e3, params=None,
                  dynamics_jacobian=None, running_cost_gradient=None, inequality_jacobian=None,
-                 equality_jacobian=None, check_derivatives=True, step_check=None):
+                 equality_jacobian=None, check_derivatives=True, step_check=None,
+                 u_bounds=None):
         self.x0 = _as_finite_vector(x0, "x0")
         if self.x0.size == 0:
             raise ValueError("x0 must have at least one state, got an empty array")
@@ -186,6 +197,7 @@ class Problem:
         self.inequality_weight = _weights(inequality_weight, self.n_g, "inequality_weight")
         self.equality_weight = _weights(equality_weight, self.n_h, "equality_weight")
         self.final_weight = _weights(final_weight, self.n_b, "final_weight")
+        self.u_bounds = _bounds.check(u_bounds, self.n_u)
         if not isinstance(check_derivatives, (bool, np.bool_)):
             raise TypeError(f"check_derivatives must be True or False, got "
                             f"{check_derivatives!r}")
@@ -235,7 +247,7 @@ class Problem:
     _FIELDS = ("dynamics", "x0", "tf", "n_u", "running_cost", "terminal_cost", "inequality",
                "equality", "final", "inequality_weight", "equality_weight", "final_weight",
                "params", "dynamics_jacobian", "running_cost_gradient", "inequality_jacobian",
-               "equality_jacobian", "step_check")
+               "equality_jacobian", "step_check", "u_bounds")
 
     def replace(self, **changes) -> "Problem":
         """A new, fully checked Problem with some constructor arguments changed, e.g.
