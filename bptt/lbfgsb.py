@@ -62,6 +62,9 @@ def lbfgsb(disc, u0, max_iter: int = 400, gtol: float = 0.0, ftol: float = 0.0,
     _check(max_iter, gtol, ftol, window, maxcor)
     obj = Objective(disc)
     lo, hi = getattr(disc, "u_lower", None), getattr(disc, "u_upper", None)
+    if lo is None and getattr(getattr(disc, "disc", None), "u_lower", None) is not None:
+        raise ValueError(f"disc: {type(disc).__name__} does not carry the problem's u_bounds; "
+                         f"use the Discretization itself, or a Problem without u_bounds")
     if lo is not None:
         u0 = _bounds.project(disc.check_u(u0), lo, hi)
         lo, hi = lo.ravel(), hi.ravel()

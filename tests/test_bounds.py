@@ -256,6 +256,11 @@ def test_bounds_forms_agree():
     assert bptt.discretize(_lq(), N).u_lower is None
     assert bptt.discretize(_lq((-np.inf, np.inf)), N).u_lower is None
     np.testing.assert_array_equal(t, by_array.t[:-1])
+    # a changed copy keeps the bounds unless told otherwise
+    pr = _lq((lo_arr, hi_arr))
+    kept = bptt.discretize(pr.with_params(pr.params), N)
+    np.testing.assert_array_equal(kept.u_lower, by_array.u_lower)
+    assert bptt.discretize(pr.replace(u_bounds=None), N).u_lower is None
 
 
 @pytest.mark.parametrize("u_bounds, match", [
@@ -295,6 +300,8 @@ def test_the_paper_methods_refuse_a_bounded_problem(bounded_lq):
             bptt.minimize(disc, u0, method=method, max_iter=1)
     with pytest.raises(ValueError, match="does not carry the problem's u_bounds"):
         bptt.minimize(HeldControls(disc, 4), np.zeros((_N // 4, 2)), method="l-bfgs-b")
+    with pytest.raises(ValueError, match="does not carry the problem's u_bounds"):
+        lbfgsb(HeldControls(disc, 4), np.zeros((_N // 4, 2)))
     for method in ("ilqr", "ddp", "l-bfgs-b"):
         res = bptt.minimize(disc, u0, method=method, max_iter=2)
         assert _feasible(disc, res.u)
