@@ -121,8 +121,8 @@ _LQ = {"A": [[0.0, 1.0], [-2.0, -0.3]], "B": [[0.0], [1.0]], "Q": np.diag([1.0, 
        "R": [[0.05]], "S": np.diag([2.0, 0.5]), "x0": [1.0, -0.5], "tf": 2.0}
 
 
-def _lq_casadi(ca):
-    A, B, Q, R, S = (ca.DM(np.asarray(_LQ[k], float)) for k in "ABQRS")
+def _lq_casadi(ca, data=None):
+    A, B, Q, R, S = (ca.DM(np.asarray((data or _LQ)[k], float)) for k in "ABQRS")
 
     def phi(x, u, t):
         return ca.mtimes(A, x) + ca.mtimes(B, u)
@@ -135,8 +135,16 @@ def _lq_casadi(ca):
     return phi, F, Phi
 
 
+def _lq5_casadi(ca):
+    from .crocoddyl import LQ5          # 5 states, 2 controls (the Crocoddyl comparison's)
+    return _lq_casadi(ca, LQ5)
+
+
 def _bptt_problem(name):
     from ... import examples
+    if name == "lq5":
+        from .crocoddyl import bptt_problem
+        return bptt_problem("lq5"), 0.0
     if name == "parallel_reactions":
         return examples.parallel_reactions(u_max=5.0, weight=1e3), 1.0
     if name == "chain":
@@ -156,6 +164,7 @@ PROBLEMS = {
     "chain": (_chain_casadi, 2000, "ilqr"),            # tracking-like: Gauss-Newton suffices
     "catalyst": (_catalyst_casadi, 1000, "ddp"),       # bang-singular-bang
     "lq": (_lq_casadi, 2000, "ilqr"),                  # one Newton step is exact
+    "lq5": (_lq5_casadi, 2000, "ilqr"),                # the same, 5 states, 2 controls
 }
 #: what ``python -m bptt.study.compare.casadi`` runs by default (the chain and parallel reactions)
 DEFAULT = ("chain", "parallel_reactions")
