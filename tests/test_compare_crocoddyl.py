@@ -114,3 +114,9 @@ def test_bad_input_is_named():
     prob = K.shooting_problem("lq5", 10)
     with pytest.raises(ValueError, match='solver must be "ddp" or "fddp"'):
         K.trace_crocoddyl(prob, np.zeros((10, 2)), solver="box-ddp")
+
+
+def test_profile_names_the_parts_of_an_iteration():
+    prof = K.profile_iteration("lq5", N=50, repeats=1)
+    assert set(prof) == {"rollout", "jacobians", "linearize", "sweep", "closed_loop"}
+    assert all(np.isfinite(v) and v > 0 for v in prof.values())

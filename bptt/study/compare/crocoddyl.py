@@ -63,7 +63,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["LQ5", "PROBLEMS", "DEFAULT", "have_crocoddyl", "bptt_problem", "shooting_problem",
-           "check_costs", "solve_crocoddyl", "trace_crocoddyl", "compare", "markdown_table",
+           "check_costs", "solve_crocoddyl", "trace_crocoddyl", "compare", "profile_iteration",
+           "markdown_table",
            "main"]
 
 #: a 5-state, 2-control linear-quadratic problem (two coupled damped oscillators and a lag)
@@ -434,6 +435,38 @@ def compare(names=DEFAULT, N=None, repeats=7, rtol=1e-6, ipopt=False, out=print)
                 f"{r['iterations']:>3} it {r['seconds']:.4f} s ({r['per_iteration']:.4f} s/it)")
             out(f"  {r['method']:<24}{s}   final J {r['final_cost']:.15g}")
     return rows
+
+
+def profile_iteration(name, N=None, repeats=7):
+    """Where one bptt iLQR iteration spends its time, at the initial control of ``name``.
+
+    Medians over ``repeats`` (s): ``rollout`` (one forward pass with its cost,
+    :meth:`Discretization.trajectory`), ``jacobians`` (the basic Jacobians of
+    eq. (36)), ``linearize`` (the Jacobians plus the stage and terminal cost
+    Hessians and the adjoint gradient: step 1 of :mod:`bptt.ilqr`), ``sweep`` (the
+    backward Riccati sweep, step 2) and ``closed_loop`` (one closed-loop rollout
+    of the line search, step 3). An iteration is about ``linearize + sweep +
+    closed_loop + rollout``.
+    """
+    from ...ilqr import _Model
+    _check_name(name)
+    N = N or PROBLEMS[name][0]
+    d = _discretization(name, N)
+    u0 = np.full((N, d.problem.n_u), PROBLEMS[name][2])
+    model = _Model(d, False)
+    U, X = np.empty_like(u0), np.empty((N + 1, d.problem.n_x))
+    parts = {"rollout": lambda: d.trajectory(u0), "jacobians": lambda: d.jacobians(tr),
+             "linearize": lambda: model.linearize(tr), "sweep": lambda: model.sweep(0.0),
+             "closed_loop": lambda: model.rollout(1.0, U, X)}
+    tr = d.trajectory(u0)
+    model.linearize(tr)
+    times = {k: [] for k in parts}
+    for _ in range(repeats + 1):                 # the first round warms up, not counted
+        for k, f in parts.items():
+            ts = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - ts)
+    return {k: float(np.median(v[1:])) for k, v in times.items()}
 
 
 def markdown_table(rows):
