@@ -17,8 +17,9 @@ of a random control is checked against ``Discretization.cost``.
 trajax's ``ilqr`` runs its whole loop inside one jitted call, so there is no
 per-iteration clock: the time to ``rtol`` of the best cost is that of the call
 with ``maxiter = k`` for the smallest ``k`` whose result gets there (stopping
-tests disabled, so it runs exactly ``k`` iterations). JAX in float64
-(``jax_enable_x64``), compiled once before timing; bptt with ``threads=1``;
+tests disabled, so it runs exactly ``k`` iterations), jitted as a whole and
+compiled before timing (trajax's ``ilqr`` called directly recompiles on every
+call); JAX in float64 (``jax_enable_x64``); bptt with ``threads=1``;
 medians of interleaved repeats.
 """
 
@@ -91,15 +92,21 @@ def compare(Ns=(2000, 8000), repeats=7, rtol=1e-6, max_k=30, out=print):
             f"(relative {abs(J_tr - J_b) / abs(J_b):.1e})")
         u0 = np.zeros((N, 2))
 
+        solvers = {}
+
         def run_trajax(k):
-            res = optimizers.ilqr(cost, dyn, x0, jnp.asarray(u0), maxiter=k,
-                                  grad_norm_threshold=0.0, alpha_min=1e-12)
+            # one jitted function per k: trajax's ilqr wraps cost and dynamics anew on every
+            # call, so calling it directly recompiles each time
+            if k not in solvers:
+                solvers[k] = jax.jit(lambda U, k=k: optimizers.ilqr(
+                    cost, dyn, x0, U, maxiter=k, grad_norm_threshold=0.0, alpha_min=1e-12))
+                solvers[k](jnp.asarray(u0))[2].block_until_ready()      # compile, untimed
+            res = solvers[k](jnp.asarray(u0))
             res[2].block_until_ready()
             return res
 
         bt = trace_bptt(d, u0, "ilqr", max_iter=200)         # warm numba, and the best cost
         J_best = float(np.min(bt["cost"]))
-        run_trajax(1)                                       # compile
         k_hit, J_k = None, None
         for k in range(1, max_k + 1):
             res = run_trajax(k)
