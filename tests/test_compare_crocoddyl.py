@@ -12,7 +12,8 @@ from bptt import discretize, examples
 from bptt.differences import fd_gradient, fd_jacobian
 from bptt.study.compare import crocoddyl as K
 
-pytest.importorskip("crocoddyl", reason="Crocoddyl not installed (extra [compare])")
+pytestmark = pytest.mark.skipif(not K.have_crocoddyl(),
+                                reason="Crocoddyl not installed (extra [compare])")
 
 
 @pytest.mark.parametrize("name,N", [("lq5", 50), ("lq5", 2000), ("chain", 60), ("chain", 2000),
