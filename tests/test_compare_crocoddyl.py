@@ -121,3 +121,11 @@ def test_profile_names_the_parts_of_an_iteration():
     prof = K.profile_iteration("lq5", N=50, repeats=1)
     assert set(prof) == {"rollout", "jacobians", "linearize", "sweep", "closed_loop"}
     assert all(np.isfinite(v) and v > 0 for v in prof.values())
+
+
+def test_status_says_what_happened():
+    prob = K.shooting_problem("chain", 100)
+    tr = K.trace_crocoddyl(prob, np.zeros((100, 2)), "fddp", max_iter=1)
+    assert tr["status"] == "max_iter" and tr["cost"].size == 2 and tr["cost"][1] < tr["cost"][0]
+    tr = K.trace_crocoddyl(prob, np.zeros((100, 2)), "ddp", max_iter=100)
+    assert tr["status"] == "converged" and tr["iteration"][-1] < 100

@@ -321,7 +321,8 @@ def check_costs(name, N, u=None, seed=0):
 def trace_crocoddyl(prob, u0, solver="fddp", max_iter=200):
     """One timed Crocoddyl solve from the rollout of ``u0``; a trace as
     :func:`bptt.study.compare.casadi.trace_bptt` returns (cost and time after
-    every iteration, iteration 0 the start) plus ``u``, ``status`` and ``gap``
+    every iteration, iteration 0 the start) plus ``u``, ``status`` ("converged",
+    "max_iter", or "stopped": Crocoddyl gave up earlier) and ``gap``
     (the largest defect between shooting nodes at the end)."""
     import crocoddyl
     cls = {"ddp": crocoddyl.SolverDDP, "fddp": crocoddyl.SolverFDDP}
@@ -348,9 +349,11 @@ def trace_crocoddyl(prob, u0, solver="fddp", max_iter=200):
     u = np.array(s.us)
     gap = max(float(np.max(np.abs(f))) for f in s.fs) if len(s.fs) else 0.0
     costs = [J0] + costs
+    # Crocoddyl's solve returns False both at maxiter and when its line search gives up
+    status = "converged" if ok else ("max_iter" if s.iter >= max_iter else "stopped")
     return {"cost": np.array(costs), "time": np.array(times[:len(costs)]),
             "iteration": np.arange(len(costs)), "final_cost": float(s.cost),
-            "status": "converged" if ok else "max_iter", "u": u, "gap": gap}
+            "status": status, "u": u, "gap": gap}
 
 
 def solve_crocoddyl(name, N=None, solver="fddp", max_iter=200):
