@@ -448,8 +448,10 @@ def profile_iteration(name, N=None, repeats=7):
     eq. (36)), ``linearize`` (the Jacobians plus the stage and terminal cost
     Hessians and the adjoint gradient: step 1 of :mod:`bptt.ilqr`), ``sweep`` (the
     backward Riccati sweep, step 2) and ``closed_loop`` (one closed-loop rollout
-    of the line search, step 3). An iteration is about ``linearize + sweep +
-    closed_loop + rollout``.
+    of the line search, step 3). The time to the first iterate of
+    :func:`bptt.ilqr.ilqr` holds two linearisations (at ``u0`` and at the accepted
+    point), one sweep, one closed-loop rollout and one rollout, plus the driver's
+    overhead outside these parts.
     """
     from ...ilqr import _Model
     _check_name(name)
