@@ -77,7 +77,8 @@ def _temporary(d):
 
 
 def write_atomic(path, data: bytes):
-    """Write ``data`` to ``path`` through a flushed temporary file and ``os.replace``."""
+    """Write ``data`` to ``path`` through a flushed temporary file and ``os.replace``; the
+    directory is synced after the rename, so the rename itself survives a crash."""
     d = os.path.dirname(os.path.abspath(path))
     fd, tmp = _temporary(d)
     try:
@@ -90,6 +91,7 @@ def write_atomic(path, data: bytes):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    _fsync_dir(d)
 
 
 def check_writable(path) -> str:

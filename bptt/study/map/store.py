@@ -23,6 +23,8 @@ import tempfile
 
 import numpy as np
 
+from ..store import write_atomic
+
 __all__ = ["SCHEMA", "StoreError", "prepare", "write_task", "read_task", "scan"]
 
 SCHEMA = "bptt.study.map/1"
@@ -69,29 +71,8 @@ def prepare(out, grid):
 
 
 def _atomic_bytes(path, data: bytes):
-    d = os.path.dirname(path) or "."
-    fd, tmp = tempfile.mkstemp(dir=d, prefix="." + os.path.basename(path) + ".tmp")
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        os.fchmod(fd, 0o666 & ~umask)   # as open() would (mkstemp makes it private)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    try:   # the rename itself survives a crash once the directory is synced
-        dfd = os.open(d, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
-    except OSError:
-        pass
+    # one atomic-write routine for the whole study layer (temporary name, fsync, rename)
+    write_atomic(path, data)
 
 
 def _digest(header: dict, arrays: dict) -> str:
