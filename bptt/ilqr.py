@@ -86,7 +86,7 @@ from .result import OptimizeResult, Record, make_result, progress_bar
 from .status import Status, zero_gradient_message, zero_gradient_refuted
 from .steps import DIVERGENCE_FACTOR
 
-__all__ = ["ilqr", "ddp"]
+__all__ = ["ilqr", "ddp", "Model"]
 
 
 def ilqr(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callback=None,
@@ -182,8 +182,9 @@ def _options(disc, max_iter, tol, options):
     return o
 
 
-class _Model:
-    """Linearisation of the discrete map along one trajectory, and the Riccati sweep on it."""
+class Model:
+    """Linearisation of the discrete map along one trajectory, and the Riccati sweep on it
+    (public for profiling: ``linearize(trajectory)``, ``sweep(mu)``, ``rollout(alpha, U, X)``)."""
 
     def __init__(self, disc, second_order):
         pr = disc.problem
@@ -273,7 +274,7 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
         tr = disc.trajectory(u)
     except NonFiniteError as exc:
         raise NonFiniteError(f"u0 gives a non-finite cost: {exc}") from exc
-    model = _Model(disc, method == "ddp")
+    model = Model(disc, method == "ddp")
     if not model.linearize(tr):
         raise NonFiniteError("u0 gives non-finite Jacobians or Hessians")
     J, n_eval = tr.cost, 1

@@ -136,15 +136,16 @@ def _lq_casadi(ca, data=None):
 
 
 def _lq5_casadi(ca):
-    from .crocoddyl import LQ5          # 5 states, 2 controls (the Crocoddyl comparison's)
+    from .problems import LQ5           # 5 states, 2 controls (also Crocoddyl's)
     return _lq_casadi(ca, LQ5)
 
 
 def _bptt_problem(name):
     from ... import examples
     if name == "lq5":
-        from .crocoddyl import bptt_problem
-        return bptt_problem("lq5"), 0.0
+        from .problems import LQ5
+        return examples.linear_quadratic(LQ5["A"], LQ5["B"], LQ5["Q"], LQ5["R"], LQ5["S"],
+                                         x0=np.array(LQ5["x0"], float), tf=LQ5["tf"]), 0.0
     if name == "parallel_reactions":
         return examples.parallel_reactions(u_max=5.0, weight=1e3), 1.0
     if name == "chain":

@@ -62,17 +62,12 @@ import time
 import numpy as np
 from numba import njit
 
+from .problems import LQ5   # shared with the CasADi comparison
+
 __all__ = ["LQ5", "PROBLEMS", "DEFAULT", "have_crocoddyl", "bptt_problem", "shooting_problem",
            "check_costs", "solve_crocoddyl", "trace_crocoddyl", "compare", "profile_iteration",
            "markdown_table",
            "main"]
-
-#: a 5-state, 2-control linear-quadratic problem (two coupled damped oscillators and a lag)
-LQ5 = {"A": [[0.0, 1.0, 0.0, 0.0, 0.0], [-2.0, -0.3, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0],
-             [1.0, 0.0, -3.0, -0.2, 0.5], [0.0, 0.0, 0.0, -0.5, -1.0]],
-       "B": [[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [0.5, 0.5]],
-       "Q": np.diag([1.0, 0.1, 1.0, 0.1, 0.5]), "R": np.diag([0.05, 0.1]),
-       "S": np.diag([2.0, 0.5, 2.0, 0.5, 1.0]), "x0": [1.0, -0.5, 0.5, 0.0, -1.0], "tf": 2.0}
 
 #: name -> (default N, bptt's Riccati solver for it, initial control value)
 PROBLEMS = {"lq5": (2000, "ilqr", 0.0), "chain": (2000, "ilqr", 0.0),
@@ -453,12 +448,12 @@ def profile_iteration(name, N=None, repeats=7):
     point), one sweep, one closed-loop rollout and one rollout, plus the driver's
     overhead outside these parts.
     """
-    from ...ilqr import _Model
+    from ...ilqr import Model
     _check_name(name)
     N = N or PROBLEMS[name][0]
     d = _discretization(name, N)
     u0 = np.full((N, d.problem.n_u), PROBLEMS[name][2])
-    model = _Model(d, False)
+    model = Model(d, False)
     U, X = np.empty_like(u0), np.empty((N + 1, d.problem.n_x))
     parts = {"rollout": lambda: d.trajectory(u0), "jacobians": lambda: d.jacobians(tr),
              "linearize": lambda: model.linearize(tr), "sweep": lambda: model.sweep(0.0),
