@@ -199,8 +199,8 @@ class Discretization:
 
     def _args(self):
         # the four running-cost callables, the parameters and their weights, in kernel order
-        phi, F0, g, h = self._fns[:4]
-        return phi, F0, g, h, self._p, self._wg, self._wh
+        f = self._fns
+        return f.dynamics, f.running_cost, f.inequality, f.equality, self._p, self._wg, self._wh
 
     # -- verification of the visited path -------------------------------------------
     def _checked_fns(self):
@@ -210,14 +210,13 @@ class Discretization:
         except AttributeError:
             pass
         pr = self.problem
-        names = ("dynamics", "running_cost", "inequality", "equality", "terminal_cost",
-                 "final", "dynamics_jacobian")
-        fns = tuple(fn if getattr(pr, nm) is None else _checks.bounds_checked(fn, nm)
-                    for nm, fn in zip(names, self._fns))
-        dnames = ("running_cost_gradient", "inequality_jacobian", "equality_jacobian")
-        derivs = tuple(fn if getattr(pr, nm) is None else _checks.bounds_checked(fn, nm)
-                       for nm, fn in zip(dnames, self._derivs))
-        self._checked = (fns, derivs)
+
+        def checked(fns):
+            # same named tuple, the user's callables replaced by their checked copies
+            return fns._replace(**{nm: _checks.bounds_checked(fn, nm)
+                                   for nm, fn in fns._asdict().items()
+                                   if getattr(pr, nm) is not None})
+        self._checked = (checked(self._fns), checked(self._derivs))
         return self._checked
 
     def verify(self, u, gradient: bool = True) -> None:
@@ -253,7 +252,7 @@ class Discretization:
         N, n = self.N, self.n_x
         x, c = np.empty((N + 1, n)), np.empty(N + 1)
         f, fc = np.zeros((N + 1, n)), np.zeros(N + 1)
-        phi, F0, g, h = fns[:4]
+        phi, F0, g, h = fns.dynamics, fns.running_cost, fns.inequality, fns.equality
         status = K.forward(phi, F0, g, h, self._p, self._wg, self._wh, chk, self._x0, u,
                            self.tau, self.coefficients, self.cost_weights, x, c, f, fc)
         if status >= 0:
@@ -262,7 +261,7 @@ class Discretization:
             raise _checks.step_failure(self, "forward", K.failure_step(status), x, u,
                                        checked=bool(chk))
         try:
-            J = c[N] + K.terminal(fns[4], fns[5], self._p, self._wb, chk, x[N])
+            J = c[N] + K.terminal(fns.terminal_cost, fns.final, self._p, self._wb, chk, x[N])
         except Exception as exc:
             raise _checks.step_failure(self, "terminal", N, x, u, checked=bool(chk)) from exc
         if not np.isfinite(J):
@@ -378,8 +377,9 @@ class Discretization:
     def _kernel_args(self):
         # callables, derivative callables, parameters, weights and options of the Jacobian
         # kernels (chk = 0)
-        phi, F0, g, h = self._fns[:4]
-        return (phi, F0, g, h, self._fns[6], *self._derivs, self._p, self._wg, self._wh,
+        f = self._fns
+        return (f.dynamics, f.running_cost, f.inequality, f.equality, f.dynamics_jacobian,
+                *self._derivs, self._p, self._wg, self._wh,
                 self._mode, *self._parts, 0)
 
     def _split(self, B):
@@ -465,7 +465,8 @@ class Discretization:
         out = np.empty(self.n_x)
         mode = K.FORWARD if self._mode == K.FORWARD else K.CENTRAL
         try:
-            K.terminal_gradient(self._fns[4], self._fns[5], self._p, self._wb, mode, 0, x, out)
+            K.terminal_gradient(self._fns.terminal_cost, self._fns.final, self._p, self._wb,
+                                mode, 0, x, out)
         except Exception as exc:
             raise _checks.point_failure(self, "terminal_gradient", x, None,
                                         self.problem.tf, exc) from exc

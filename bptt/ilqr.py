@@ -190,7 +190,7 @@ class Model:
         pr = disc.problem
         N, n, m = disc.N, disc.n_x, disc.n_u
         self.disc, self.second_order = disc, int(second_order)
-        self.fns = pr.functions()            # phi, F0, g, h, Phi0, b, jac
+        self.fns = pr.functions()            # phi, F0, g, h, Phi0, b, jac (named)
         self.w = (pr.inequality_weight, pr.equality_weight, pr.final_weight)
         self.p, self.tau = pr.params, disc.tau
         self.has_F0 = int(pr.running_cost is not None)
@@ -231,7 +231,7 @@ class Model:
     def sweep(self, mu):
         """Riccati sweep with regularisation ``mu``; True if every ``Q~_uu`` was pos. definite."""
         tr = self.tr
-        st = IK.riccati(self.fns[0], self.second_order, self.p, self.tau, float(mu), tr.x,
+        st = IK.riccati(self.fns.dynamics, self.second_order, self.p, self.tau, float(mu), tr.x,
                         tr.u, self.XJ, self.UJ, self.HZ, self.w[0], self.G0, self.GZ, self.Vx,
                         self.Vxx, self.KFF, self.KFB, self.dV, self.LO, self.HI)
         return st < 0
@@ -247,7 +247,7 @@ class Model:
 
     def rollout(self, alpha, U, X):
         tr = self.tr
-        return IK.rollout(self.fns[0], self.p, tr.x[0].copy(), self.tau, float(alpha), tr.u,
+        return IK.rollout(self.fns.dynamics, self.p, tr.x[0].copy(), self.tau, float(alpha), tr.u,
                           tr.x, self.KFF, self.KFB, U, X, self.LO, self.HI) < 0
 
 

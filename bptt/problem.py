@@ -14,6 +14,7 @@ augmented system.
 from __future__ import annotations
 
 import numbers
+from collections import namedtuple
 
 import numpy as np
 
@@ -25,6 +26,13 @@ __all__ = ["Problem"]
 #: optional derivative callable -> the callable it differentiates
 DERIVATIVES = {"running_cost_gradient": "running_cost", "inequality_jacobian": "inequality",
                "equality_jacobian": "equality"}
+
+#: the seven callables, in the order the kernels take them
+Functions = namedtuple("Functions", ("dynamics", "running_cost", "inequality", "equality",
+                                     "terminal_cost", "final", "dynamics_jacobian"))
+#: the derivative callables of the running cost, in the order the kernels take them
+Derivatives = namedtuple("Derivatives", ("running_cost_gradient", "inequality_jacobian",
+                                         "equality_jacobian"))
 
 
 def _as_finite_vector(value, name: str) -> np.ndarray:
@@ -223,25 +231,27 @@ class Problem:
         raise AttributeError(f"Problem is immutable: cannot delete {name}")
 
     def functions(self):
-        """The seven callables in kernel order, with package defaults for absent ones."""
+        """The seven callables in kernel order, a :data:`Functions` named tuple (fields named
+        as the constructor arguments), with package defaults for absent ones."""
         def pick(fn, default):
             return default if fn is None else fn
-        return (self.dynamics,
-                pick(self.running_cost, sig.no_running_cost),
-                pick(self.inequality, sig.no_constraint),
-                pick(self.equality, sig.no_constraint),
-                pick(self.terminal_cost, sig.no_terminal_cost),
-                pick(self.final, sig.no_final),
-                pick(self.dynamics_jacobian, sig.no_jacobian))
+        return Functions(self.dynamics,
+                         pick(self.running_cost, sig.no_running_cost),
+                         pick(self.inequality, sig.no_constraint),
+                         pick(self.equality, sig.no_constraint),
+                         pick(self.terminal_cost, sig.no_terminal_cost),
+                         pick(self.final, sig.no_final),
+                         pick(self.dynamics_jacobian, sig.no_jacobian))
 
     def derivatives(self):
         """The derivative callables of the running cost, ``(dF0, dg, dh)`` in kernel
-        order, with package defaults (never called) for absent ones."""
+        order, a :data:`Derivatives` named tuple, with package defaults (never called) for
+        absent ones."""
         def pick(fn, default):
             return default if fn is None else fn
-        return (pick(self.running_cost_gradient, sig.no_constraint),
-                pick(self.inequality_jacobian, sig.no_jacobian),
-                pick(self.equality_jacobian, sig.no_jacobian))
+        return Derivatives(pick(self.running_cost_gradient, sig.no_constraint),
+                           pick(self.inequality_jacobian, sig.no_jacobian),
+                           pick(self.equality_jacobian, sig.no_jacobian))
 
     #: constructor arguments, in order, as stored attributes
     _FIELDS = ("dynamics", "x0", "tf", "n_u", "running_cost", "terminal_cost", "inequality",

@@ -517,7 +517,7 @@ def test_N_too_large_fails_before_allocating():
 
 
 def test_N_checked_against_available_memory(monkeypatch):
-    monkeypatch.setattr(_checks, "available_memory", lambda: 1_000_000)
+    monkeypatch.setattr(_checks.memory, "available_memory", lambda: 1_000_000)
     # 8 (N+1)(3 n_x + 2) + 16 N n_u = 56 N + 40 bytes: 10^6 holds N = 17_856, not 17_857
     assert bptt.discretize(problem(), 17_856).N == 17_856
     with pytest.raises(MemoryError, match=r"^N = 17857 needs .* \(1000032 bytes\) .* more "
