@@ -361,15 +361,22 @@ def _matmul(P, R, out):
                 out[r, c] += v * R[s, c]
 
 
-@njit
-def _solve_step(Qu, Qux, Quu, reg, S, L, k, Kg, col):
-    """``k = -(Q_uu + reg I)^-1 Q_u``, ``K = -(Q_uu + reg I)^-1 Q_ux``; False if not PD."""
-    m, n = Qux.shape
+@njit(inline="always")
+def _factor_regularised(Quu, reg, S, L):
+    """``S = sym(Q_uu) + reg I`` and its Cholesky factor ``L``; False unless PD."""
+    m = Quu.shape[0]
     for r in range(m):
         for c in range(m):
             S[r, c] = 0.5 * (Quu[r, c] + Quu[c, r])
         S[r, r] += reg
-    if not _cholesky(S, L):
+    return _cholesky(S, L)
+
+
+@njit
+def _solve_step(Qu, Qux, Quu, reg, S, L, k, Kg, col):
+    """``k = -(Q_uu + reg I)^-1 Q_u``, ``K = -(Q_uu + reg I)^-1 Q_ux``; False if not PD."""
+    m, n = Qux.shape
+    if not _factor_regularised(Quu, reg, S, L):
         return False
     for r in range(m):
         k[r] = -Qu[r]
@@ -391,11 +398,7 @@ def _solve_box_step(Qu, Qux, Quu, reg, lo, hi, S, L, k, Kg, col, idx, free, Lf, 
     ``K_f = -Q~_ff^-1 Q_ux,f`` on the free controls, zero rows on the clamped ones.
     False if ``Q~_uu`` is not positive definite (then raise ``mu``, as unbounded)."""
     m, n = Qux.shape
-    for r in range(m):
-        for c in range(m):
-            S[r, c] = 0.5 * (Quu[r, c] + Quu[c, r])
-        S[r, r] += reg
-    if not _cholesky(S, L):
+    if not _factor_regularised(Quu, reg, S, L):
         return False
     nf = _boxqp.solve(S, Qu, lo, hi, k, idx, free, Lf, grad, step, trial)
     if nf < 0:
