@@ -30,6 +30,21 @@ import bptt  # noqa: E402
 from bptt import examples  # noqa: E402
 from bptt.study.book import fd_gradient, max_rel  # noqa: E402,F401  (shared by the tests)
 
+# ---------------------------------------------------------------- scalar problem
+# dx/dt = -x + u, F = x^2 + 0.1 u^2: the well-behaved base of the misbehaving
+# callables in test_safety.py and test_reliability.py
+@njit(cache=True)
+def dyn(x, u, t, p):
+    out = np.empty(1)
+    out[0] = -x[0] + u[0]
+    return out
+
+
+@njit(cache=True)
+def cost(x, u, t, p):
+    return x[0] * x[0] + 0.1 * u[0] * u[0]
+
+
 # ---------------------------------------------------------------- nonlinear problem
 NL_X0 = np.array([1.0, 0.0, 0.2])
 NL_TF = 1.5

@@ -15,24 +15,13 @@ import pytest
 from numba import njit
 
 import bptt
+from conftest import cost, dyn
 from bptt import _checks
 from bptt import vehicle as v
 from bptt.vehicle.sim import StepStabilityWarning, step_stability
 
 N, TF = 20, 1.0          # tau = 0.05: the window 0.3 < t < 0.4 holds steps 6 and 7
 U = 0.3 * np.ones((N, 1))
-
-
-@njit(cache=True)
-def dyn(x, u, t, p):
-    out = np.empty(1)
-    out[0] = -x[0] + u[0]
-    return out
-
-
-@njit(cache=True)
-def cost(x, u, t, p):
-    return x[0] * x[0] + 0.1 * u[0] * u[0]
 
 
 @njit(cache=True)

@@ -13,23 +13,12 @@ import pytest
 from numba import njit
 
 import bptt
+from conftest import cost, dyn
 
 N, TF = 20, 1.0          # tau = 0.05: the window 0.6 < t < 0.9 holds steps 12..18 (12 tau > 0.6)
 U = 0.3 * np.ones((N, 1))
 BIG = U.copy()
 BIG[10:12] = 3.0         # u > 2 only at steps 10 and 11
-
-
-@njit(cache=True)
-def dyn(x, u, t, p):
-    out = np.empty(1)
-    out[0] = -x[0] + u[0]
-    return out
-
-
-@njit(cache=True)
-def cost(x, u, t, p):
-    return x[0] * x[0] + 0.1 * u[0] * u[0]
 
 
 @njit(cache=True)
