@@ -532,9 +532,9 @@ def _columns_parallel(phi, F0, g, h, dphi, dF0, dg, dh, p, wg, wh, mode, exact, 
 
 
 @njit(int64(*_FNS, *_TERM, *_DERIVS, VEC, VEC, VEC, VEC, int64, int64, int64, int64, MAT,
-            float64, VEC, VEC, MAT, MAT, VEC, MAT, MAT, int64, int64), cache=True)
+            float64, VEC, VEC, MAT, MAT, VEC, MAT, MAT, MAT, MAT, int64, int64), cache=True)
 def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exact, fd, chk,
-            U, tau, a, q, Xs, Fs, Fc, Lam, G, workers, chunk):
+            U, tau, a, q, Xs, Fs, Fc, Lam, G, W, WS, workers, chunk):
     """Exact gradient of the discrete cost by a backward (adjoint) sweep, Sec. III.
 
     The row vector ``lam^T(i) = J_x~^T(N) D(i)`` of the paper's recursion
@@ -551,6 +551,13 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exac
     which a non-finite adjoint appeared, or ``failed_at(l)`` if step ``l``
     raised (``l = N``: the terminal cost) -- the same status as a sweep that
     evaluates each Jacobian when it reaches it.
+
+    Slope adjoints (unless ``W`` has no rows): ``W[l] = [mu(l); muc(l)]``, the adjoint of
+    the augmented slope ``f(l) = [phi; F](x(l), u(l), t_l)`` (for a start-up step the
+    adjoint of its first RK4 stage, which is ``f(l)``), and ``WS[3 l + s - 1]`` that of
+    stage ``s = 1..3`` of start-up step ``l``: with them the gradient with respect to
+    anything the slopes depend on besides ``x`` and ``u`` (the parameters ``p``) is a
+    sum over these points, :func:`param_points`.
     """
     N, m = U.shape
     n = Xs.shape[1]
@@ -580,6 +587,7 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exac
     kbc = np.empty(4)       # stage-slope adjoints (cost part)
     zb = np.empty(n)
     quad = q.size > 0
+    keep = W.shape[0] > 0
     wc = 0.0 if quad else 1.0   # weight of the RK4 stage costs
     w6, w3 = tau / 6.0, tau / 3.0
     l1 = N
@@ -607,6 +615,10 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exac
             gu[:] = 0.0
             Bl = B[l - l0]
             if l >= k - 1:
+                if keep:
+                    for r in range(n):
+                        W[l, r] = mu[r]
+                    W[l, n] = muc
                 _accumulate(Bl, mu, muc, gx, gu)
                 for r in range(n):
                     Lam[l, r] = Lam[l + 1, r] + gx[r]
@@ -641,6 +653,12 @@ def adjoint(phi, F0, g, h, Phi0, b, dphi, dF0, dg, dh, p, wg, wh, wb, mode, exac
                 for r in range(n):
                     kb[0, r] += mu[r]
                 kbc[0] += muc
+                if keep:
+                    for s in range(4):
+                        row = W[l] if s == 0 else WS[3 * l + s - 1]
+                        for r in range(n):
+                            row[r] = kb[s, r]
+                        row[n] = kbc[s]
                 _accumulate(Bl, kb[0], kbc[0], gx, gu)
                 for r in range(n):
                     Lam[l, r] = lamn[r] + gx[r]
@@ -689,3 +707,193 @@ def rk4_stages(phi, F0, g, h, p, wg, wh, chk, x, u, t, tau, f1, fc1, Z, K, Kc):
     xc, uc, p0, pw = _scratch(x.size, u.size, p)
     _rk4_stages(phi, F0, g, h, pw, wg, wh, chk, xc, uc, p0, x, u, t, tau, f1, fc1, Z, K, Kc)
     return 0
+
+
+# ------------------------------------------------------------------ gradient with respect to p
+#: user-supplied derivatives with respect to ``p``, as bit flags: d phi/dp, dF0/dp, dPhi0/dp
+PEXACT_PHI, PEXACT_F0, PEXACT_PHI0 = 1, 2, 4
+_PDERIVS = (JACOBIAN_FN, VECTOR_FN, FINAL_FN)   # d phi/dp, dF0/dp, dPhi0/dp
+
+
+@njit(inline="always")
+def _point_param(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, xc, uc, p0, x, u, t, w,
+                 sel, tp, tm, out):
+    """``out[jj] = w^T d[phi; F]/dp_j`` at one point for ``j = sel[jj]`` (``w`` of length
+    n + 1, the slope adjoint): user derivatives where ``pexact`` says so, central
+    differences of the rest (``p`` perturbed in place and restored exactly)."""
+    n = x.size
+    fd_phi = not (pexact & PEXACT_PHI)
+    fd_parts = (PART_H | PART_G) if pexact & PEXACT_F0 else ALL_PARTS
+    if pexact & PEXACT_PHI:
+        Jp = _call4(dphip, x, u, t, p, xc, uc, p0, chk)
+        if Jp.shape[0] != n or Jp.shape[1] != p.size:
+            raise CallableOutputError("dynamics_param_jacobian returned an array of the "
+                                      "wrong shape")
+        for jj in range(sel.size):
+            acc = 0.0
+            for r in range(n):
+                acc += w[r] * Jp[r, sel[jj]]
+            out[jj] = acc
+    else:
+        for jj in range(sel.size):
+            out[jj] = 0.0
+    if pexact & PEXACT_F0:
+        d = _call4(dF0p, x, u, t, p, xc, uc, p0, chk)
+        if d.size != p.size:
+            raise CallableOutputError("running_cost_param_gradient returned an array of the "
+                                      "wrong length")
+        for jj in range(sel.size):
+            out[jj] += w[n] * d[sel[jj]]
+    for jj in range(sel.size):
+        j = sel[jj]
+        v0 = p[j]
+        hc = H_CENTRAL * max(1.0, abs(v0))
+        p[j] = v0 + hc
+        hp = p[j] - v0
+        if fd_phi:
+            dv = _call4(phi, x, u, t, p, xc, uc, p0, chk)
+            if dv.size != n:
+                raise CallableOutputError("dynamics returned an array of the wrong length")
+            for r in range(n):
+                tp[r] = dv[r]
+        fp = _running_part(F0, g, h, p, wg, wh, fd_parts, chk, xc, uc, p0, x, u, t)
+        p[j] = v0 - hc
+        hm = v0 - p[j]
+        if fd_phi:
+            dv = _call4(phi, x, u, t, p, xc, uc, p0, chk)
+            if dv.size != n:
+                raise CallableOutputError("dynamics returned an array of the wrong length")
+            for r in range(n):
+                tm[r] = dv[r]
+        fm = _running_part(F0, g, h, p, wg, wh, fd_parts, chk, xc, uc, p0, x, u, t)
+        p[j] = v0
+        d = hp + hm
+        acc = w[n] * (fp - fm) / d
+        if fd_phi:
+            for r in range(n):
+                acc += w[r] * (tp[r] - tm[r]) / d
+        out[jj] += acc
+
+
+@njit
+def _param_range(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, U, tau, Xs, W, sel, lo,
+                 hi, P, status):
+    """One worker: ``P[l] = W[l]^T d[phi; F]/dp`` at steps ``lo..hi-1`` with its own
+    scratch and copy of ``p``; ``status[l]`` is 1 where a callable raised."""
+    if hi <= lo:
+        return
+    n = Xs.shape[1]
+    m = U.shape[1]
+    xc, uc, p0, pw = _scratch(n, m, p)
+    tp = np.empty(n)
+    tm = np.empty(n)
+    for l in range(lo, hi):
+        status[l] = 0
+        try:
+            _point_param_at(phi, F0, g, h, dphip, dF0p, pw, wg, wh, pexact, chk, xc, uc, p0,
+                            Xs[l], U[l], l * tau, W[l], sel, tp, tm, P[l])
+        except Exception:  # the caller reports step l
+            status[l] = 1
+
+
+@njit
+def _point_param_at(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, xc, uc, p0, x, u, t, w,
+                    sel, tp, tm, out):
+    """``_point_param`` as a real call, so that a ``try`` around it catches its exceptions."""
+    _point_param(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, xc, uc, p0, x, u, t, w,
+                 sel, tp, tm, out)
+
+
+@njit(int64(*_FNS, JACOBIAN_FN, VECTOR_FN, VEC, VEC, VEC, int64, int64, MAT, float64, MAT, MAT,
+            _I64V, MAT, _I64V, int64), parallel=True, cache=True)
+def param_points(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, U, tau, Xs, W, sel, P,
+                 status, workers):
+    """Parameter part of the gradient at the N grid points, eq. (15) weighted:
+    ``P[l, jj] = W[l]^T d[phi; F]/dp_{sel[jj]}`` at ``(x(l), u(l), t_l)``, with the slope
+    adjoints ``W`` of :func:`adjoint`, on ``workers`` contiguous blocks in parallel (each
+    row by the same code: bitwise independent of ``workers``). Returns the last step that
+    raised, or -1."""
+    N = U.shape[0]
+    for wk in prange(workers):
+        _param_range(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, U, tau, Xs, W, sel,
+                     (wk * N) // workers, ((wk + 1) * N) // workers, P, status)
+    for l in range(N - 1, -1, -1):
+        if status[l]:
+            return l
+    return -1
+
+
+@njit
+def _terminal_part(Phi0, b, p, wb, with_phi0, chk, xc, uc, p0, x):
+    """Phi of eq. (9), or only its final-condition penalty ``sum K_b b^2``."""
+    val = _call2(Phi0, x, p, xc, uc, p0, chk) if with_phi0 else 0.0
+    if wb.size:
+        bv = _call2(b, x, p, xc, uc, p0, chk)
+        if bv.size != wb.size:
+            raise CallableOutputError("final returned an array of the wrong length")
+        for k in range(bv.size):
+            val += wb[k] * bv[k] * bv[k]
+    return val
+
+
+@njit(int64(*_FNS, *_TERM, *_PDERIVS, VEC, VEC, VEC, VEC, int64, int64, MAT, float64, VEC, MAT,
+            MAT, VEC, MAT, _I64V, VEC), cache=True)
+def param_rest(phi, F0, g, h, Phi0, b, dphip, dF0p, dPhi0p, p, wg, wh, wb, pexact, chk, U, tau,
+               a, Xs, Fs, Fc, WS, sel, out):
+    """The rest of dJ/dp after :func:`param_points`: the RK4 stage points 1..3 of the
+    start-up steps (stage adjoints ``WS`` of :func:`adjoint`) and ``dPhi/dp`` at x(N)
+    (eq. (9); user ``dPhi0p`` if ``pexact`` says so, central differences of the rest).
+    Writes ``out`` (length ``sel.size``); returns -1, or ``failed_at`` of the step that
+    raised (N: the terminal cost)."""
+    N, m = U.shape
+    n = Xs.shape[1]
+    k = a.size
+    xc, uc, p0, pw = _scratch(n, m, p)
+    Z = np.empty((4, n))
+    K = np.empty((4, n))
+    Kc = np.empty(4)
+    tp = np.empty(n)
+    tm = np.empty(n)
+    tmp = np.empty(sel.size)
+    uw = np.empty(m)
+    for jj in range(sel.size):
+        out[jj] = 0.0
+    for l in range(min(k - 1, N)):
+        t = l * tau
+        uw[:] = U[l]
+        try:
+            _rk4_stages(phi, F0, g, h, pw, wg, wh, chk, xc, uc, p0, Xs[l], uw, t, tau, Fs[l],
+                        Fc[l], Z, K, Kc)
+            for s in range(1, 4):
+                ts = t + (0.5 * tau if s < 3 else tau)
+                _point_param_at(phi, F0, g, h, dphip, dF0p, pw, wg, wh, pexact, chk, xc, uc,
+                                p0, Z[s], uw, ts, WS[3 * l + s - 1], sel, tp, tm, tmp)
+                for jj in range(sel.size):
+                    out[jj] += tmp[jj]
+        except Exception:
+            return failed_at(l)
+    x = Xs[N]
+    try:
+        with_phi0 = not (pexact & PEXACT_PHI0)
+        if not with_phi0:
+            d = _call2(dPhi0p, x, pw, xc, uc, p0, chk)
+            if d.size != p.size:
+                raise CallableOutputError("terminal_cost_param_gradient returned an array of "
+                                          "the wrong length")
+            for jj in range(sel.size):
+                out[jj] += d[sel[jj]]
+        for jj in range(sel.size):
+            j = sel[jj]
+            v0 = pw[j]
+            hc = H_CENTRAL * max(1.0, abs(v0))
+            pw[j] = v0 + hc
+            hp = pw[j] - v0
+            fp = _terminal_part(Phi0, b, pw, wb, with_phi0, chk, xc, uc, p0, x)
+            pw[j] = v0 - hc
+            hm = v0 - pw[j]
+            fm = _terminal_part(Phi0, b, pw, wb, with_phi0, chk, xc, uc, p0, x)
+            pw[j] = v0
+            out[jj] += (fp - fm) / (hp + hm)
+    except Exception:
+        return failed_at(N)
+    return -1

@@ -322,17 +322,19 @@ class Discretization:
         finally:
             numba.set_num_threads(old)
 
-    def _adjoint(self, tr: Trajectory, fns=None, derivs=None, chk=0):
+    def _adjoint(self, tr: Trajectory, fns=None, derivs=None, chk=0, weights=None):
+        # weights: None, or the (W, WS) arrays the sweep fills with the slope adjoints
         fns = self._fns if fns is None else fns
         derivs = self._derivs if derivs is None else derivs
         G = np.empty((self.N, self.n_u))
         lam = np.empty((self.N + 1, self.n_x))
+        W, WS = weights if weights is not None else (np.empty((0, 0)), np.empty((0, 0)))
         phi, F0, g, h, Phi0, b, jac = fns
         with self._parallel() as workers:
             status = K.adjoint(phi, F0, g, h, Phi0, b, jac, *derivs, self._p, self._wg,
                                self._wh, self._wb, self._mode, *self._parts, chk, tr.u,
                                self.tau, self.coefficients, self.cost_weights, tr.x, tr.f,
-                               tr.fc, lam, G, workers, self._chunk)
+                               tr.fc, lam, G, W, WS, workers, self._chunk)
         if status >= 0:
             raise _checks.nonfinite_failure(self, "adjoint", status, tr.x, tr.u)
         if status != K.OK:
@@ -346,6 +348,106 @@ class Discretization:
         self._verify_first(u, gradient=True)
         tr = self._forward(u, self._fns)
         return tr.cost, self._adjoint(tr)[0]
+
+    def check_select(self, select, name: str = "select") -> np.ndarray:
+        """``select`` as an int64 array of distinct indices into the parameter array ``p``
+        (None: all of them, in order); a one-sentence error naming ``name`` otherwise."""
+        n_p = self.problem.params.size
+        if select is None:
+            return np.arange(n_p, dtype=np.int64)
+        if isinstance(select, (str, bytes, float, np.floating)) or isinstance(select, bool):
+            raise TypeError(f"{name} must be a sequence of integer indices into params "
+                            f"(0..{n_p - 1}), got {select!r}")
+        if isinstance(select, (int, np.integer)):
+            select = [select]
+        try:
+            arr = np.asarray(select)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"{name} must be a sequence of integer indices into params, got "
+                            f"{type(select).__name__}") from exc
+        if arr.ndim != 1 or (arr.size and (arr.dtype == np.bool_
+                                           or not np.issubdtype(arr.dtype, np.integer))):
+            raise TypeError(f"{name} must be a 1-D sequence of integer indices into params "
+                            f"(0..{n_p - 1}), got {select!r}")
+        arr = arr.astype(np.int64)
+        bad = arr[(arr < 0) | (arr >= n_p)]
+        if bad.size:
+            raise ValueError(f"{name} holds index {int(bad[0])}, out of range: params has "
+                             f"{n_p} entries (indices 0..{n_p - 1})")
+        if np.unique(arr).size != arr.size:
+            raise ValueError(f"{name} must not repeat an index, got {arr.tolist()}")
+        return np.ascontiguousarray(arr)
+
+    def param_gradient(self, u, select=None):
+        """``(J, dJ/du, dJ/dp)``: the cost, its control gradient and its exact gradient with
+        respect to the parameters ``p[select]`` (default: all), shape ``(len(select),)``.
+
+        One forward and one backward pass as in :meth:`value_and_gradient` (the same
+        adjoint ``lambda``); the sweep also keeps the adjoint of every slope, so that
+
+            dJ/dp = sum_l mu(l)^T d f/dp (x(l), u(l), t_l) + sum of the RK4 stage terms
+                    + dPhi/dp (x(N)),
+
+        where ``f = [phi; F]`` is the augmented slope of eq. (13) (F the penalised
+        running cost of eq. (8), Phi the penalised terminal cost of eq. (9)) and
+        ``mu(l) = tau sum_i a_{i-l+1} lambda(i+1)`` carries the Adams weights of eq. (15)
+        (``cost_rule="gregory"``: ``tau w(l)`` for the cost row); the first ``k - 1``
+        steps add their three later RK4 stage points with their stage adjoints. The
+        partial derivatives ``d f/dp`` come from ``Problem(dynamics_param_jacobian=,
+        running_cost_param_gradient=, terminal_cost_param_gradient=)`` where given, by
+        central differences per selected column otherwise (the penalties g, h, b of
+        eqs. (8)-(9) always); the N grid points are evaluated in parallel on
+        ``threads`` threads, bitwise independent of their number. Entries of ``p`` that
+        are not smooth parameters (an integer size read with ``int(p[0])``) give
+        meaningless differences: leave them out of ``select``.
+        """
+        u = self.check_u(u)
+        sel = self.check_select(select)
+        self._verify_first(u, gradient=True)
+        tr = self._forward(u, self._fns)
+        N, n = self.N, self.n_x
+        k1 = max(self.order - 1, 0)
+        W, WS = np.empty((N, n + 1)), np.zeros((3 * k1, n + 1))
+        G = self._adjoint(tr, weights=(W, WS))[0]
+        pr = self.problem
+        dphip, dF0p, dPhi0p = pr.param_derivatives()
+        pexact = ((K.PEXACT_PHI if pr.dynamics_param_jacobian is not None else 0)
+                  | (K.PEXACT_F0 if pr.running_cost_param_gradient is not None else 0)
+                  | (K.PEXACT_PHI0 if pr.terminal_cost_param_gradient is not None else 0))
+        f = self._fns
+        P = np.empty((N, sel.size))
+        status = np.zeros(N, dtype=np.int64)
+        with self._parallel() as workers:
+            step = K.param_points(f.dynamics, f.running_cost, f.inequality, f.equality, dphip,
+                                  dF0p, self._p, self._wg, self._wh, pexact, 0, tr.u, self.tau,
+                                  tr.x, W, sel, P, status, workers)
+        if step >= 0:
+            raise self._param_failure(step)
+        rest = np.empty(sel.size)
+        st = K.param_rest(f.dynamics, f.running_cost, f.inequality, f.equality,
+                          f.terminal_cost, f.final, dphip, dF0p, dPhi0p, self._p, self._wg,
+                          self._wh, self._wb, pexact, 0, tr.u, self.tau, self.coefficients,
+                          tr.x, tr.f, tr.fc, WS, sel, rest)
+        if st != K.OK:
+            raise self._param_failure(K.failure_step(st), stages=True)
+        dp = P.sum(axis=0) + rest
+        bad = np.flatnonzero(~np.isfinite(P).all(axis=1))
+        if bad.size or not np.all(np.isfinite(rest)):
+            i = int(bad[0]) if bad.size else N
+            raise _checks.NonFiniteError(
+                f"param_gradient: the derivative with respect to p[select] is NaN or inf "
+                f"at step {i} (t = {min(i, N) * self.tau:.6g}); the parameters perturbed by "
+                "central differences leave the callables' domain there")
+        return tr.cost, G, dp
+
+    def _param_failure(self, step, stages=False):
+        where = (f"the final state x(N) (step N = {self.N})" if step >= self.N else
+                 f"step {step} (t = {step * self.tau:.6g}"
+                 + (", an RK4 start-up stage point)" if stages else ")"))
+        return RuntimeError(
+            f"param_gradient: a callable raised at {where} while differentiating with "
+            "respect to p (a parameter derivative callable, or a callable at p perturbed "
+            "by central differences); the same point passed the forward and adjoint passes")
 
     def gradient(self, u, method: str = "adjoint") -> np.ndarray:
         """Gradient ``dJ/du(i)``, shape ``(N, n_u)``.

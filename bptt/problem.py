@@ -25,7 +25,8 @@ __all__ = ["Problem"]
 
 #: optional derivative callable -> the callable it differentiates
 DERIVATIVES = {"running_cost_gradient": "running_cost", "inequality_jacobian": "inequality",
-               "equality_jacobian": "equality"}
+               "equality_jacobian": "equality", "running_cost_param_gradient": "running_cost",
+               "terminal_cost_param_gradient": "terminal_cost"}
 
 #: the seven callables, in the order the kernels take them
 Functions = namedtuple("Functions", ("dynamics", "running_cost", "inequality", "equality",
@@ -33,6 +34,10 @@ Functions = namedtuple("Functions", ("dynamics", "running_cost", "inequality", "
 #: the derivative callables of the running cost, in the order the kernels take them
 Derivatives = namedtuple("Derivatives", ("running_cost_gradient", "inequality_jacobian",
                                          "equality_jacobian"))
+#: the derivative callables with respect to the parameters ``p``, in kernel order
+ParamDerivatives = namedtuple("ParamDerivatives", ("dynamics_param_jacobian",
+                                                   "running_cost_param_gradient",
+                                                   "terminal_cost_param_gradient"))
 
 
 def _as_finite_vector(value, name: str) -> np.ndarray:
@@ -121,6 +126,15 @@ class Problem:
         ``"ilqr"``, ``"ddp"`` (box QP per step) and ``"l-bfgs-b"``; the paper's
         CG/GD methods reject a bounded problem. The discretisation exposes them as
         ``u_lower``, ``u_upper`` (N, n_u).
+    dynamics_param_jacobian : numba function ``(x, u, t, p) -> array (n_x, n_p)``, optional
+        Exact ``d phi/dp`` (``n_p = len(params)``), for
+        :meth:`bptt.Discretization.param_gradient`.
+    running_cost_param_gradient : numba function ``(x, u, t, p) -> array (n_p,)``, optional
+        Exact ``dF0/dp`` of the integrand of eq. (1) (needs ``running_cost``).
+    terminal_cost_param_gradient : numba function ``(x, p) -> array (n_p,)``, optional
+        Exact ``dPhi0/dp`` (needs ``terminal_cost``). The parameter derivatives of
+        the penalties ``g, h, b`` of eqs. (8)-(9), and of a piece without its
+        derivative, are central differences.
 
     All callables must be ``@numba.njit`` functions taking C-contiguous
     float64 arrays (and ``t`` a float64) and returning a float64 or a fresh
@@ -154,7 +168,8 @@ class Problem:
                  equality_weight=1e3, final_weight=1e3, params=None,
                  dynamics_jacobian=None, running_cost_gradient=None, inequality_jacobian=None,
                  equality_jacobian=None, check_derivatives=True, step_check=None,
-                 u_bounds=None):
+                 u_bounds=None, dynamics_param_jacobian=None, running_cost_param_gradient=None,
+                 terminal_cost_param_gradient=None):
         self.x0 = _as_finite_vector(x0, "x0")
         if self.x0.size == 0:
             raise ValueError("x0 must have at least one state, got an empty array")
@@ -191,6 +206,12 @@ class Problem:
                                                    "running_cost_gradient")
         self.inequality_jacobian = _check_jitted(inequality_jacobian, "inequality_jacobian")
         self.equality_jacobian = _check_jitted(equality_jacobian, "equality_jacobian")
+        self.dynamics_param_jacobian = _check_jitted(dynamics_param_jacobian,
+                                                     "dynamics_param_jacobian")
+        self.running_cost_param_gradient = _check_jitted(running_cost_param_gradient,
+                                                         "running_cost_param_gradient")
+        self.terminal_cost_param_gradient = _check_jitted(terminal_cost_param_gradient,
+                                                          "terminal_cost_param_gradient")
         for deriv, base in DERIVATIVES.items():
             if getattr(self, deriv) is not None and getattr(self, base) is None:
                 raise ValueError(f"{deriv} is given but {base} is not: it differentiates "
@@ -253,11 +274,22 @@ class Problem:
                            pick(self.inequality_jacobian, sig.no_jacobian),
                            pick(self.equality_jacobian, sig.no_jacobian))
 
+    def param_derivatives(self):
+        """The derivative callables with respect to ``p``, ``(d phi/dp, dF0/dp,
+        dPhi0/dp)`` in kernel order, a :data:`ParamDerivatives` named tuple, with package
+        defaults (never called) for absent ones."""
+        def pick(fn, default):
+            return default if fn is None else fn
+        return ParamDerivatives(pick(self.dynamics_param_jacobian, sig.no_jacobian),
+                                pick(self.running_cost_param_gradient, sig.no_constraint),
+                                pick(self.terminal_cost_param_gradient, sig.no_final))
+
     #: constructor arguments, in order, as stored attributes
     _FIELDS = ("dynamics", "x0", "tf", "n_u", "running_cost", "terminal_cost", "inequality",
                "equality", "final", "inequality_weight", "equality_weight", "final_weight",
                "params", "dynamics_jacobian", "running_cost_gradient", "inequality_jacobian",
-               "equality_jacobian", "step_check", "u_bounds")
+               "equality_jacobian", "step_check", "u_bounds", "dynamics_param_jacobian",
+               "running_cost_param_gradient", "terminal_cost_param_gradient")
 
     def replace(self, **changes) -> "Problem":
         """A new, fully checked Problem with some constructor arguments changed, e.g.

@@ -72,3 +72,65 @@ def check_derivatives(problem):
                         f"{base} give d {of} / d {var} = {cols[0][r]:.9g}: the derivative "
                         "is wrong (or pass check_derivatives=False to skip this check)")
 
+    _check_param_derivatives(pr)
+
+
+#: derivative with respect to p -> the callable it differentiates
+_PARAM_DERIVATIVE_OF = {"dynamics_param_jacobian": "dynamics",
+                        "running_cost_param_gradient": "running_cost",
+                        "terminal_cost_param_gradient": "terminal_cost"}
+
+
+def _central_p(fn, args, j, h):
+    """Central difference of ``fn(*args[:-1], p)`` with respect to ``p[j]``."""
+    *head, p = args
+    out, steps = [], []
+    for s in (1.0, -1.0):
+        q = p.copy()
+        q[j] = p[j] + s * h
+        steps.append(abs(q[j] - p[j]))
+        out.append(np.asarray(fn(*[a.copy() if isinstance(a, np.ndarray) else a
+                                   for a in head], q), dtype=np.float64).ravel())
+    return (out[0] - out[1]) / (steps[0] + steps[1])
+
+
+def _check_param_derivatives(pr):
+    """The derivatives with respect to ``p`` against central differences in ``p``, at
+    the probe points (the terminal ones at ``x0``), as :func:`check_derivatives`."""
+    p = pr.params
+    for deriv, base in _PARAM_DERIVATIVE_OF.items():
+        dfn, fn = getattr(pr, deriv), getattr(pr, base)
+        if dfn is None or fn is None:
+            continue
+        two = base == "terminal_cost"
+        for t in ((0.0,) if two else (0.0, 0.5 * pr.tf, pr.tf)):
+            u = np.full(pr.n_u, PROBE_U[t > 0])
+            args = (pr.x0.copy(), p.copy()) if two else (pr.x0.copy(), u, t, p.copy())
+            try:
+                D = np.asarray(dfn(*[a.copy() if isinstance(a, np.ndarray) else a
+                                     for a in args]), dtype=np.float64)
+                f0 = np.asarray(fn(*[a.copy() if isinstance(a, np.ndarray) else a
+                                     for a in args]), dtype=np.float64).ravel()
+            except Exception:   # noqa: BLE001 - the probe reports raising callables
+                continue
+            if not (np.all(np.isfinite(D)) and np.all(np.isfinite(f0))):
+                continue
+            D = D.reshape(-1, p.size)
+            for j in range(p.size):
+                scale = max(1.0, abs(p[j]))
+                cols = [_central_p(fn, args, j, h * scale)
+                        for h in (K.H_CENTRAL, 1e-3 * K.H_CENTRAL ** 0.5)]
+                ref = np.maximum(1.0, np.maximum(np.abs(D[:, j]), np.abs(cols[0])))
+                ref = np.maximum(ref, np.abs(f0) / scale)
+                bad = np.all([np.abs(D[:, j] - c) > DERIVATIVE_RTOL * ref for c in cols],
+                             axis=0)
+                if np.any(bad):
+                    r = int(np.flatnonzero(bad)[0])
+                    entry = f"[{j}]" if D.shape[0] == 1 and deriv != "dynamics_param_jacobian" \
+                        else f"[{r}, {j}]"
+                    where = "x = x0" if two else f"x = x0, u = {PROBE_U[t > 0]:g}, t = {t:g}"
+                    raise ValueError(
+                        f"{deriv}{entry} = {D[r, j]:.9g} at the probe point {where}, but "
+                        f"central differences of {base} give d {base} / d p[{j}] = "
+                        f"{cols[0][r]:.9g}: the derivative is wrong (or pass "
+                        "check_derivatives=False to skip this check)")

@@ -35,6 +35,12 @@ ROLES = {
                                            "(n_g, n_x + n_u)"),
     "equality_jacobian": (VEC4, sig.MAT, "dh(x, u, t, p) -> float64[:, ::1] of shape "
                                          "(n_h, n_x + n_u)"),
+    "dynamics_param_jacobian": (VEC4, sig.MAT, "dphi/dp(x, u, t, p) -> float64[:, ::1] of "
+                                               "shape (n_x, n_p)"),
+    "running_cost_param_gradient": (VEC4, sig.VEC, "dF0/dp(x, u, t, p) -> float64[::1] of "
+                                                   "length n_p"),
+    "terminal_cost_param_gradient": (VEC2, sig.VEC, "dPhi0/dp(x, p) -> float64[::1] of "
+                                                    "length n_p"),
 }
 _ARGS_TEXT = {4: "x, u, p C-contiguous float64 arrays and t a float64",
               2: "x, p C-contiguous float64 arrays"}

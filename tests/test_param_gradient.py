@@ -1,0 +1,250 @@
+"""The exact gradient with respect to the parameters, dJ/dp, through the adjoint of Sec. III
+(:meth:`bptt.Discretization.param_gradient`), against central differences of the cost."""
+import numpy as np
+import pytest
+from numba import njit
+
+import bptt
+from bptt import examples
+
+ORDERS = range(1, 7)
+RULES = ("adams", "gregory")
+N = 30
+#: worst relative error of dJ/dp against central differences of J (both by differences with
+#: steps ~1e-5 relative: truncation ~1e-10, rounding ~1e-11 of J)
+RTOL = 1e-6
+
+# ------------------------------------------------ a problem in which p enters every piece
+PNL_P = np.array([0.8, 1.0, 0.3, 1.0, 2.0, 0.4])
+
+
+@njit(cache=True)
+def pnl_dynamics(x, u, t, p):
+    out = np.empty(2)
+    out[0] = x[1] + p[0] * u[0]
+    out[1] = -p[1] * np.sin(x[0]) - p[2] * x[1] + u[1] * np.cos(x[0])
+    return out
+
+
+@njit(cache=True)
+def pnl_jacobian(x, u, t, p):
+    J = np.zeros((2, 4))
+    J[0, 1] = 1.0
+    J[0, 2] = p[0]
+    J[1, 0] = -p[1] * np.cos(x[0]) - u[1] * np.sin(x[0])
+    J[1, 1] = -p[2]
+    J[1, 3] = np.cos(x[0])
+    return J
+
+
+@njit(cache=True)
+def pnl_running(x, u, t, p):
+    return p[3] * x[0] * x[0] + 0.5 * x[1] * x[1] + 0.1 * (u[0] * u[0] + u[1] * u[1])
+
+
+@njit(cache=True)
+def pnl_terminal(x, p):
+    return p[4] * x[0] * x[0] + x[1] * x[1]
+
+
+@njit(cache=True)
+def pnl_inequality(x, u, t, p):
+    out = np.empty(1)
+    out[0] = x[0] - p[5]
+    return out
+
+
+@njit(cache=True)
+def pnl_equality(x, u, t, p):
+    out = np.empty(1)
+    out[0] = x[0] * x[1] - 0.1 * p[0]
+    return out
+
+
+@njit(cache=True)
+def pnl_final(x, p):
+    out = np.empty(1)
+    out[0] = x[1] - p[5]
+    return out
+
+
+@njit(cache=True)
+def pnl_dphi_dp(x, u, t, p):
+    J = np.zeros((2, 6))
+    J[0, 0] = u[0]
+    J[1, 1] = -np.sin(x[0])
+    J[1, 2] = -x[1]
+    return J
+
+
+@njit(cache=True)
+def pnl_dF0_dp(x, u, t, p):
+    d = np.zeros(6)
+    d[3] = x[0] * x[0]
+    return d
+
+
+@njit(cache=True)
+def pnl_dPhi0_dp(x, p):
+    d = np.zeros(6)
+    d[4] = x[0] * x[0]
+    return d
+
+
+@njit(cache=True)
+def pnl_dPhi0_dp_wrong(x, p):
+    d = np.zeros(6)
+    d[4] = 2.0 * x[0] * x[0]
+    return d
+
+
+def make_pnl(exact=False, **kw):
+    extra = dict(dynamics_param_jacobian=pnl_dphi_dp, running_cost_param_gradient=pnl_dF0_dp,
+                 terminal_cost_param_gradient=pnl_dPhi0_dp) if exact else {}
+    extra.update(kw)
+    return bptt.Problem(pnl_dynamics, [1.0, 0.0], 1.5, 2, running_cost=pnl_running,
+                        terminal_cost=pnl_terminal, inequality=pnl_inequality,
+                        equality=pnl_equality, final=pnl_final, inequality_weight=20.0,
+                        equality_weight=5.0, final_weight=10.0, params=PNL_P,
+                        dynamics_jacobian=pnl_jacobian, **extra)
+
+
+def pnl_control(n):
+    r = np.random.default_rng(7)
+    return np.column_stack([0.3 + 0.6 * r.standard_normal(n), 0.2 + 0.5 * r.standard_normal(n)])
+
+
+def lq_problem():
+    return examples.linear_quadratic([[0.0, 1.0], [-2.0, -0.3]], [[0.0], [1.0]],
+                                     np.diag([1.0, 0.5]), [[0.2]], S=np.diag([2.0, 1.0]),
+                                     x0=[1.0, -0.5], tf=1.0)
+
+
+#: name -> (problem builder, jacobian mode, select, control builder); the controls make every
+#: penalty active somewhere (parallel reactions and catalyst mixing: u outside its bounds)
+CASES = {
+    "nonlinear, differences": (make_pnl, "central", None, pnl_control),
+    "nonlinear, exact dp": (lambda: make_pnl(exact=True), "analytic", None, pnl_control),
+    "linear-quadratic": (lq_problem, "analytic", [2, 3, 4, 5, 6, 7, 8, 11, 14],
+                         lambda n: np.sin(np.linspace(0, 3, n))[:, None]),
+    "parallel reactions": (lambda: examples.parallel_reactions(u_max=0.6), "central", None,
+                           lambda n: 0.55 + 0.3 * np.sin(np.linspace(0, 6, n))[:, None]),
+    "catalyst mixing": (examples.catalyst_mixing, "central", None,
+                        lambda n: 0.5 + 0.7 * np.cos(np.linspace(0, 5, n))[:, None]),
+}
+_PROBLEMS = {}
+
+
+def _problem(name):
+    if name not in _PROBLEMS:
+        _PROBLEMS[name] = CASES[name][0]()
+    return _PROBLEMS[name]
+
+
+def central_reference(pr, order, rule, u, sel):
+    """dJ/dp by central differences of Discretization.cost on perturbed problems."""
+    out = []
+    for j in sel:
+        h = 1e-5 * max(1.0, abs(pr.params[j]))
+        J = []
+        for s in (1.0, -1.0):
+            p = pr.params.copy()
+            p[j] += s * h
+            d = bptt.discretize(pr.replace(params=p, check_derivatives=False), N, order=order,
+                                cost_rule=rule, check=False)
+            J.append(d.cost(u))
+        out.append((J[0] - J[1]) / (2 * h))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("rule", RULES)
+@pytest.mark.parametrize("order", ORDERS)
+@pytest.mark.parametrize("name", list(CASES))
+def test_param_gradient_matches_central_differences(name, order, rule):
+    pr = _problem(name)
+    _, jac, select, control = CASES[name]
+    u = control(N)
+    disc = bptt.discretize(pr, N, order=order, jacobian=jac, cost_rule=rule)
+    J, G, dp = disc.param_gradient(u, select=select)
+    sel = disc.check_select(select)
+    ref = central_reference(pr, order, rule, u, sel)
+    assert np.max(np.abs(ref)) > 1e-3        # the parameters do act on the cost
+    err = np.max(np.abs(dp - ref)) / np.max(np.abs(ref))
+    assert err < RTOL, (name, order, rule, err, dp, ref)
+    # the same J and dJ/du as value_and_gradient (the same adjoint)
+    J2, G2 = disc.value_and_gradient(u)
+    assert J == J2 and np.array_equal(G, G2)
+
+
+def test_exact_and_difference_paths_agree_and_subsets_are_columns():
+    u = pnl_control(N)
+    for order in (1, 4):
+        d_fd = bptt.discretize(make_pnl(), N, order=order, jacobian="analytic")
+        d_ex = bptt.discretize(_problem("nonlinear, exact dp"), N, order=order,
+                               jacobian="analytic")
+        full = d_fd.param_gradient(u)[2]
+        exact = d_ex.param_gradient(u)[2]
+        assert np.max(np.abs(full - exact)) < 1e-8 * np.max(np.abs(exact))
+        part = d_fd.param_gradient(u, select=[5, 1])[2]
+        assert np.array_equal(part, full[[5, 1]])
+
+
+def test_param_gradient_is_bitwise_independent_of_threads():
+    import numba
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one thread only")
+    u = pnl_control(N)
+    out = [bptt.discretize(make_pnl(), N, order=3, jacobian="central",
+                           threads=t).param_gradient(u)[2] for t in (1, 2)]
+    assert np.array_equal(out[0], out[1])
+
+
+@pytest.mark.parametrize("select, err, text", [
+    ([6], ValueError, "select holds index 6, out of range"),
+    ([-1], ValueError, "select holds index -1"),
+    ([0.5], TypeError, "select must be a 1-D sequence of integer indices"),
+    ("a", TypeError, "select must be a sequence of integer indices"),
+    ([True], TypeError, "select must be a 1-D sequence of integer indices"),
+    ([[0, 1]], TypeError, "select must be a 1-D sequence"),
+    ([0, 0], ValueError, "select must not repeat an index"),
+    (1.0, TypeError, "select must be a sequence of integer indices"),
+])
+def test_bad_select_is_refused(select, err, text):
+    disc = bptt.discretize(make_pnl(), N, order=2, jacobian="central")
+    with pytest.raises(err, match=text):
+        disc.param_gradient(pnl_control(N), select=select)
+
+
+def test_bad_controls_are_refused():
+    disc = bptt.discretize(make_pnl(), N, order=2, jacobian="central")
+    with pytest.raises(ValueError, match="u must have shape"):
+        disc.param_gradient(np.zeros((N + 1, 2)))
+    u = pnl_control(N)
+    u[3, 0] = np.nan
+    with pytest.raises(ValueError, match="u must be finite"):
+        disc.param_gradient(u)
+
+
+def test_wrong_param_derivative_is_refused():
+    with pytest.raises(ValueError, match=r"terminal_cost_param_gradient\[4\].*p\[4\]"):
+        make_pnl(exact=True, terminal_cost_param_gradient=pnl_dPhi0_dp_wrong)
+    # unchecked, the exact path then disagrees with the differences: the check is needed
+    bad = make_pnl(exact=True, terminal_cost_param_gradient=pnl_dPhi0_dp_wrong,
+                   check_derivatives=False)
+    u = pnl_control(N)
+    dp_bad = bptt.discretize(bad, N, jacobian="analytic").param_gradient(u, [4])[2]
+    dp = bptt.discretize(make_pnl(), N, jacobian="analytic").param_gradient(u, [4])[2]
+    assert abs(dp_bad[0] - dp[0]) > 1e-3 * abs(dp[0])
+
+
+def test_param_derivative_needs_its_function_and_shape():
+    with pytest.raises(ValueError, match="running_cost_param_gradient is given but "
+                                         "running_cost is not"):
+        bptt.Problem(pnl_dynamics, [1.0, 0.0], 1.5, 2, params=PNL_P,
+                     running_cost_param_gradient=pnl_dF0_dp)
+    with pytest.raises(ValueError, match=r"dynamics_param_jacobian must return shape \(2, 5\)"):
+        bptt.Problem(pnl_dynamics, [1.0, 0.0], 1.5, 2, params=PNL_P[:5],
+                     dynamics_param_jacobian=pnl_dphi_dp)
+    with pytest.raises(TypeError, match="dynamics_param_jacobian must be a numba"):
+        bptt.Problem(pnl_dynamics, [1.0, 0.0], 1.5, 2, params=PNL_P,
+                     dynamics_param_jacobian=pnl_dphi_dp.py_func)
