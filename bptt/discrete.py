@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -439,6 +440,24 @@ class Discretization:
                 f"at step {i} (t = {min(i, N) * self.tau:.6g}); the parameters perturbed by "
                 "central differences leave the callables' domain there")
         return tr.cost, G, dp
+
+    def with_params(self, params) -> "Discretization":
+        """This discretisation at other parameter values ``p`` (same length, finite), for
+        the inner loop of a design optimisation: the grid, the options and the checked
+        callables are shared, no new Problem is built (``problem`` still names the one
+        whose probe and derivative checks ran, at ``problem.params``). The verification
+        of the visited path (``check=True``: the first forward and backward pass) is
+        shared with this discretisation: an optimisation over ``u`` and ``p`` is verified
+        at its first point, as one over ``u`` alone."""
+        p = vector_array(params, self.problem.params.size, "params")
+        new = copy.copy(self)
+        new._p = p
+        return new
+
+    @property
+    def params(self) -> np.ndarray:
+        """The parameter array ``p`` the kernels use (a copy)."""
+        return self._p.copy()
 
     def _param_failure(self, step, stages=False):
         where = (f"the final state x(N) (step N = {self.N})" if step >= self.N else

@@ -14,6 +14,7 @@ import copy
 
 import numpy as np
 
+from .design import JointDesign
 from .directions import DIRECTIONS, Direction, direction_rule
 from .discrete import Discretization, NonFiniteError
 from .result import Objective, OptimizeResult, Record, make_result, progress_bar, stall_message
@@ -139,7 +140,8 @@ def _step_name(step):
 
 def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400,
              gtol: float = 0.0, ftol: float | None = None, window: int | None = None,
-             callback=None, progress: bool = False, **options) -> OptimizeResult:
+             callback=None, progress: bool = False, design=None, design_bounds=None,
+             **options) -> OptimizeResult:
     """Minimise the discrete cost ``disc.cost(u)`` from ``u0``.
 
     Parameters
@@ -171,6 +173,18 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
         Called after every accepted step; return True to stop.
     progress : bool
         Show a progress bar.
+    design : sequence of int, optional
+        Indices of entries of the parameter array ``p`` optimised together with the
+        controls (beyond the paper: its "combined parameter and control
+        optimisation"), started from ``disc.params[design]``; the gradient with
+        respect to them is :meth:`bptt.Discretization.param_gradient` (the same
+        adjoint, eq. (15) weights). The decision vector is ``[u.ravel(), theta]``
+        (:class:`bptt.design.JointDesign`; ``callback`` receives it as a row). Only
+        for a :class:`Discretization`; ``"l-bfgs-b"`` and the CG/GD methods
+        (these without any bounds); ``"ilqr"``/``"ddp"`` refuse it.
+    design_bounds : pair ``(lo, hi)``, optional
+        Bounds of the design, floats or one per entry (``-inf``/``inf`` open), kept
+        by ``"l-bfgs-b"`` (the start is clipped into them).
     **options
         Method-specific (table :data:`OPTIONS`; any other is rejected naming it
         and the method). CG/GD methods:
@@ -199,12 +213,20 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
     Returns
     -------
     OptimizeResult
-        The best iterate, its states and cost, ``status`` (a
+        The best iterate, its states and cost (with ``design``: also ``design``, the
+        optimal ``p[design]``, and ``params``, the full parameter array), ``status`` (a
         :class:`bptt.status.Status`) / ``success`` / ``message`` saying why the
         run ended (the message names the test that passed or failed), and the
         per-iteration ``history``.
     """
     name = _check(disc, method, max_iter, gtol, ftol, window, callback, options)
+    if design is not None:
+        return _joint(disc, u0, name, method, design, design_bounds,
+                      dict(max_iter=max_iter, gtol=gtol, ftol=ftol, window=window,
+                           callback=callback, progress=progress, **options))
+    if design_bounds is not None:
+        raise TypeError("design_bounds is given without design: pass design=[indices of "
+                        "params] too, or drop design_bounds")
     _check_bounds(disc, name)
     if name in ("l-bfgs-b", "ilqr", "ddp"):
         return _beyond_the_paper(name, disc, u0, max_iter, gtol, ftol, window, callback,
@@ -272,6 +294,27 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
             break
     bar.close()
     return make_result(disc, rec, status, message, it, obj.n_eval, name, rule.eta0)
+
+
+def _joint(disc, u0, name, method, design, design_bounds, kw):
+    """Controls and ``p[design]`` together (:class:`bptt.design.JointDesign`)."""
+    if name in ("ilqr", "ddp"):
+        raise ValueError(
+            f"method {name!r} cannot optimise design parameters: its Riccati sweep solves "
+            f"one quadratic subproblem per step in that step's control, and a parameter "
+            f"constant over the whole horizon couples every step (it would need the "
+            f"parameter as an extra state with zero dynamics); use method='l-bfgs-b'")
+    jd = JointDesign(disc, design, design_bounds)
+    if jd.u_lower is not None and name not in ("l-bfgs-b",):
+        raise ValueError(
+            f"method {name!r} does not keep bounds, and this design optimisation has "
+            f"{'design_bounds' if jd.bounded else 'the problem u_bounds'}: use "
+            f"method='l-bfgs-b', or (for the paper's methods) no design_bounds and "
+            f"constraints as the penalties of eq. (8)")
+    res = minimize(jd, jd.join(u0), method, **kw)
+    u, p = jd.split(res.u)
+    res.u, res.design, res.params = u, p[jd.design].copy(), p
+    return res
 
 
 def _beyond_the_paper(method, disc, u0, max_iter, gtol, ftol, window, callback, progress,

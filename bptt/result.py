@@ -45,7 +45,9 @@ class OptimizeResult:
 
     ``success`` is True for the first three (the run ended as asked, no failure
     detected). ``history`` holds one entry per iteration (index 0: the start):
-    cost, grad_norm, eta, beta, time, accepted (iLQR/DDP add reg).
+    cost, grad_norm, eta, beta, time, accepted (iLQR/DDP add reg). A joint
+    control-and-design run (``minimize(..., design=...)``) also sets ``design`` and
+    ``params``.
     """
     u: np.ndarray
     states: np.ndarray
@@ -58,6 +60,10 @@ class OptimizeResult:
     method: str
     history: dict = field(repr=False)
     eta0: float = float("nan")
+    #: with ``minimize(..., design=...)``: the optimal design ``p[design]`` and the full
+    #: parameter array ``p`` at the optimum (None otherwise)
+    design: np.ndarray | None = None
+    params: np.ndarray | None = None
 
     def __post_init__(self):
         self.status = Status.of(self.status)
