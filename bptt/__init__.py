@@ -14,6 +14,11 @@ discretize(problem, N, order=1, jacobian="forward", cost_rule="adams") -> Discre
     ``cost_rule="gregory"`` integrates the running cost with non-negative weights.
 minimize(disc, u0, method="dai-yuan", step="supersab", ...) -> OptimizeResult
     Gradient descent, SuperSAB and nonlinear conjugate gradients, eqs. (21), (37)–(39).
+free_final_time(problem, T_bounds, T0) -> Problem
+    The time-scaled problem (``t = T s``) with the final time ``T`` as its last
+    parameter, for minimum-time problems (beyond the paper: its future work);
+    ``Discretization.param_gradient`` and ``minimize(..., design=...)`` give the
+    gradient and the joint optimisation of controls and parameters.
 adams_bashforth_coefficients(k)
     The coefficients ``a_j^(k)`` of eq. (15), derived exactly.
 Status
@@ -31,6 +36,7 @@ of steps (``HeldControls``, ``coarse_to_fine``, beyond the paper).
 """
 from .adams import adams_bashforth_coefficients, adams_bashforth_fractions
 from .discrete import Discretization, NonFiniteError, Trajectory, discretize
+from .freetime import free_final_time
 from .optimize import minimize
 from .result import OptimizeResult
 from .status import Status
@@ -39,14 +45,14 @@ from .problem import Problem
 
 __all__ = ["Problem", "discretize", "Discretization", "minimize", "OptimizeResult", "Status",
            "NonFiniteError", "Trajectory", "ParamLayout", "adams_bashforth_coefficients",
-           "adams_bashforth_fractions"]
+           "adams_bashforth_fractions", "free_final_time"]
 __version__ = "0.1.0"
 
 
 def __getattr__(name):
     # heavy subpackages load lazily so that `import bptt` stays fast
     if name in ("vehicle", "examples", "gradient", "directions", "steps", "layout",
-                "ilqr", "lbfgsb", "controls"):
+                "ilqr", "lbfgsb", "controls", "design"):
         import importlib
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'bptt' has no attribute {name!r}")
