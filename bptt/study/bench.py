@@ -4,6 +4,7 @@
     python -m bptt.bench compile   # time to first result in a fresh process, cold and warm cache
     python -m bptt.bench vehicle   # the vehicle model (bptt.vehicle.bench)
     python -m bptt.bench paper     # one full optimisation of the Fig. 2 case (ARS + TVD)
+    python -m bptt.bench param     # param_gradient (dJ/dp, 1-3 parameters) vs value_and_gradient
     python -m bptt.bench all
 
 Times are medians over interleaved repeats (cost, gradient, cost, ...), so a
@@ -131,11 +132,45 @@ def compile_times():
           "warm about 1 s")
 
 
+def param(N: int = 2000, repeats: int = 9, selects=(1, 2, 3)):
+    """Time ``param_gradient(u, select)`` against ``value_and_gradient(u)`` (the same forward
+    and backward pass plus the parameter terms) with 1-3 parameters selected: the oscillator
+    chain (18 states; its callables do not read ``p``, so the parameter terms cost what they
+    cost on any problem of that size: two slope evaluations per selected parameter and
+    point) and the vehicle of the Fig. 2 problem (its physical parameters)."""
+    import bptt
+    from bptt import examples
+    from bptt.study.paper.bench import vehicle_problem_for_bench
+
+    chain = examples.oscillator_chain()
+    chain = chain.replace(params=np.linspace(0.5, 1.5, 4))
+    vdisc = vehicle_problem_for_bench()[0]
+    cases = [("oscillator chain", chain, "forward", N), ("oscillator chain", chain, "central", N),
+             ("vehicle (Fig. 2 problem)", vdisc.problem, "forward", vdisc.N),
+             ("vehicle (Fig. 2 problem)", vdisc.problem, "analytic", vdisc.N)]
+    print("param_gradient / value_and_gradient, medians of interleaved repeats "
+          f"({repeats}), numba threads = {thread_counts()[-1]}; target <= 1.3")
+    for label, pr, jac, n_steps in cases:
+        for order in (1, 3):
+            disc = bptt.discretize(pr, n_steps, order=order, jacobian=jac)
+            u = np.zeros((n_steps, pr.n_u)) if label.startswith("vehicle") else \
+                0.1 * np.sin(np.linspace(0.0, 6.0, n_steps))[:, None] * np.ones(pr.n_u)
+            sel = [list(range(k)) for k in selects]
+            disc.param_gradient(u, sel[-1])          # compile and verify outside the timing
+            fns = [lambda: disc.value_and_gradient(u)] + \
+                  [lambda s=s: disc.param_gradient(u, s) for s in sel]
+            t = [np.median(x) for x in _interleaved(fns, repeats)]
+            ratios = ", ".join(f"{k} param{'s' if k > 1 else ''}: {tk / t[0]:.3f}"
+                               for k, tk in zip(selects, t[1:]))
+            print(f"  {label}, N = {n_steps}, order {order}, jacobian={jac!r}: "
+                  f"value_and_gradient {1e3 * t[0]:.2f} ms; {ratios}")
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     what = argv[0] if argv else "core"
-    if what not in ("core", "compile", "vehicle", "paper", "all"):
-        raise SystemExit("usage: python -m bptt.bench [core|compile|vehicle|paper|all], "
+    if what not in ("core", "compile", "vehicle", "paper", "param", "all"):
+        raise SystemExit("usage: python -m bptt.bench [core|compile|vehicle|paper|param|all], "
                          f"got {what!r}")
     if what in ("core", "all"):
         core()
@@ -150,6 +185,9 @@ def main(argv=None):
         print()
         from bptt.vehicle import bench as vbench
         vbench.main()
+    if what in ("param", "all"):
+        print()
+        param()
     if what in ("paper", "all"):
         from bptt.study.paper.bench import paper_case
         print()
