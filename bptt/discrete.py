@@ -400,7 +400,10 @@ class Discretization:
         eqs. (8)-(9) always); the N grid points are evaluated in parallel on
         ``threads`` threads, bitwise independent of their number. Entries of ``p`` that
         are not smooth parameters (an integer size read with ``int(p[0])``) give
-        meaningless differences: leave them out of ``select``.
+        meaningless differences: leave them out of ``select``. The forward and backward
+        passes are verified as in :meth:`value_and_gradient` (``check``); the points at
+        perturbed parameters and the parameter derivative callables are not replayed
+        bounds-checked (the probe of :class:`bptt.Problem` ran them at ``problem.params``).
         """
         u = self.check_u(u)
         sel = self.check_select(select)

@@ -13,7 +13,8 @@ the adjoint (:meth:`bptt.Discretization.param_gradient`, eq. (15) weights) and a
 minimum-time problem is a joint control-and-design problem:
 ``minimize(discretize(free_final_time(pr, (lo, hi), T0), N), u0,
 design=[len(pr.params)], design_bounds=(lo, hi), method="l-bfgs-b")`` with a
-running cost of 1 (or ``T`` in the terminal cost).
+running cost of 1 (its integral is ``T``) and the final conditions as the
+penalties of eq. (9).
 """
 
 from __future__ import annotations

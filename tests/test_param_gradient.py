@@ -248,3 +248,47 @@ def test_param_derivative_needs_its_function_and_shape():
     with pytest.raises(TypeError, match="dynamics_param_jacobian must be a numba"):
         bptt.Problem(pnl_dynamics, [1.0, 0.0], 1.5, 2, params=PNL_P,
                      dynamics_param_jacobian=pnl_dphi_dp.py_func)
+
+
+@njit(cache=True)
+def sqrt_dynamics(x, u, t, p):
+    out = np.empty(1)
+    out[0] = -np.sqrt(p[0]) * x[0] + u[0]
+    return out
+
+
+@njit(cache=True)
+def raising_dynamics(x, u, t, p):
+    if p[0] < 0.0:
+        raise ValueError("p[0] must be >= 0")
+    out = np.empty(1)
+    out[0] = -p[0] * x[0] + u[0]
+    return out
+
+
+@njit(cache=True)
+def square_cost(x, u, t, p):
+    return x[0] * x[0] + u[0] * u[0]
+
+
+def test_non_finite_or_raising_parameter_terms_are_reported():
+    # p[0] = 0: the central difference at p[0] - h leaves the domain of sqrt
+    pr = bptt.Problem(sqrt_dynamics, [1.0], 1.0, 1, running_cost=square_cost, params=[0.0])
+    disc = bptt.discretize(pr, 10, jacobian="central")
+    with pytest.raises(bptt.NonFiniteError, match="param_gradient: the derivative with "
+                                                  "respect to p.* is NaN or inf at step 0"):
+        disc.param_gradient(np.zeros((10, 1)))
+    pr = bptt.Problem(raising_dynamics, [1.0], 1.0, 1, running_cost=square_cost, params=[0.0])
+    disc = bptt.discretize(pr, 10, order=2, jacobian="central")
+    J, G = disc.value_and_gradient(np.zeros((10, 1)))     # the unperturbed path is fine
+    with pytest.raises(RuntimeError, match="param_gradient: a callable raised at step"):
+        disc.param_gradient(np.zeros((10, 1)))
+
+
+def test_no_parameters_gives_an_empty_gradient():
+    pr = examples.parallel_reactions(u_max=np.inf)
+    disc = bptt.discretize(pr, 10, order=3)
+    J, G, dp = disc.param_gradient(np.full((10, 1), 0.5))
+    assert dp.shape == (0,)
+    J2, G2 = disc.value_and_gradient(np.full((10, 1), 0.5))
+    assert J == J2 and np.array_equal(G, G2)
