@@ -32,7 +32,10 @@ Sec. V.A), ``bptt.study`` (the study layer: the paper's Sec. V and
 studies beyond it), ``bptt.examples``
 (benchmark problems with known optima); modules ``bptt.directions`` and
 ``bptt.steps`` hold the optimiser's parts; ``bptt.controls`` holds controls over blocks
-of steps (``HeldControls``, ``coarse_to_fine``, beyond the paper).
+of steps (``HeldControls``, ``coarse_to_fine``, beyond the paper); ``bptt.design``
+(``JointDesign``, behind ``minimize(..., design=...)``) and ``bptt.feedback``
+(``closed_loop``, ``Scenarios``: feedback gains over scenario sets) build on
+``Discretization.param_gradient``, the paper's future work.
 """
 from .adams import adams_bashforth_coefficients, adams_bashforth_fractions
 from .discrete import Discretization, NonFiniteError, Trajectory, discretize
@@ -52,7 +55,7 @@ __version__ = "0.1.0"
 def __getattr__(name):
     # heavy subpackages load lazily so that `import bptt` stays fast
     if name in ("vehicle", "examples", "gradient", "directions", "steps", "layout",
-                "ilqr", "lbfgsb", "controls", "design"):
+                "ilqr", "lbfgsb", "controls", "design", "feedback"):
         import importlib
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'bptt' has no attribute {name!r}")

@@ -710,42 +710,51 @@ def rk4_stages(phi, F0, g, h, p, wg, wh, chk, x, u, t, tau, f1, fc1, Z, K, Kc):
 
 
 # ------------------------------------------------------------------ gradient with respect to p
-#: user-supplied derivatives with respect to ``p``, as bit flags: d phi/dp, dF0/dp, dPhi0/dp
+#: user-supplied derivatives with respect to ``p``, as bit flags: d phi/dp, dF0/dp, dPhi0/dp;
+#: ``pexact >> 3`` is the number of columns they return (``cmap``: column of each p entry)
 PEXACT_PHI, PEXACT_F0, PEXACT_PHI0 = 1, 2, 4
 _PDERIVS = (JACOBIAN_FN, VECTOR_FN, FINAL_FN)   # d phi/dp, dF0/dp, dPhi0/dp
 
 
 @njit(inline="always")
-def _point_param(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, xc, uc, p0, x, u, t, w,
-                 sel, tp, tm, out):
+def _point_param(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, cmap, chk, xc, uc, p0, x, u, t,
+                 w, sel, tp, tm, out):
     """``out[jj] = w^T d[phi; F]/dp_j`` at one point for ``j = sel[jj]`` (``w`` of length
-    n + 1, the slope adjoint): user derivatives where ``pexact`` says so, central
-    differences of the rest (``p`` perturbed in place and restored exactly)."""
+    n + 1, the slope adjoint): the user derivatives (column ``cmap[j]`` of their output,
+    ``-1``: not given) where ``pexact`` says so, central differences of the rest (``p``
+    perturbed in place and restored exactly)."""
     n = x.size
-    fd_phi = not (pexact & PEXACT_PHI)
-    fd_parts = (PART_H | PART_G) if pexact & PEXACT_F0 else ALL_PARTS
-    if pexact & PEXACT_PHI:
+    ncol = 0
+    for jj in range(sel.size):
+        out[jj] = 0.0
+        if cmap[sel[jj]] >= 0:
+            ncol += 1
+    if pexact & PEXACT_PHI and ncol:
         Jp = _call4(dphip, x, u, t, p, xc, uc, p0, chk)
-        if Jp.shape[0] != n or Jp.shape[1] != p.size:
+        if Jp.shape[0] != n or Jp.shape[1] != pexact >> 3:
             raise CallableOutputError("dynamics_param_jacobian returned an array of the "
                                       "wrong shape")
         for jj in range(sel.size):
-            acc = 0.0
-            for r in range(n):
-                acc += w[r] * Jp[r, sel[jj]]
-            out[jj] = acc
-    else:
-        for jj in range(sel.size):
-            out[jj] = 0.0
-    if pexact & PEXACT_F0:
+            c = cmap[sel[jj]]
+            if c >= 0:
+                acc = 0.0
+                for r in range(n):
+                    acc += w[r] * Jp[r, c]
+                out[jj] = acc
+    if pexact & PEXACT_F0 and ncol:
         d = _call4(dF0p, x, u, t, p, xc, uc, p0, chk)
-        if d.size != p.size:
+        if d.size != pexact >> 3:
             raise CallableOutputError("running_cost_param_gradient returned an array of the "
                                       "wrong length")
         for jj in range(sel.size):
-            out[jj] += w[n] * d[sel[jj]]
+            c = cmap[sel[jj]]
+            if c >= 0:
+                out[jj] += w[n] * d[c]
     for jj in range(sel.size):
         j = sel[jj]
+        covered = cmap[j] >= 0
+        fd_phi = not (pexact & PEXACT_PHI and covered)
+        fd_parts = (PART_H | PART_G) if pexact & PEXACT_F0 and covered else ALL_PARTS
         v0 = p[j]
         hc = H_CENTRAL * max(1.0, abs(v0))
         p[j] = v0 + hc
@@ -776,8 +785,8 @@ def _point_param(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, xc, uc, p0,
 
 
 @njit
-def _param_range(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, U, tau, Xs, W, sel, lo,
-                 hi, P, status):
+def _param_range(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, cmap, chk, U, tau, Xs, W, sel,
+                 lo, hi, P, status):
     """One worker: ``P[l] = W[l]^T d[phi; F]/dp`` at steps ``lo..hi-1`` with its own
     scratch and copy of ``p``; ``status[l]`` is 1 where a callable raised."""
     if hi <= lo:
@@ -790,23 +799,23 @@ def _param_range(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, U, tau, Xs,
     for l in range(lo, hi):
         status[l] = 0
         try:
-            _point_param_at(phi, F0, g, h, dphip, dF0p, pw, wg, wh, pexact, chk, xc, uc, p0,
-                            Xs[l], U[l], l * tau, W[l], sel, tp, tm, P[l])
+            _point_param_at(phi, F0, g, h, dphip, dF0p, pw, wg, wh, pexact, cmap, chk, xc, uc,
+                            p0, Xs[l], U[l], l * tau, W[l], sel, tp, tm, P[l])
         except Exception:  # the caller reports step l
             status[l] = 1
 
 
 @njit
-def _point_param_at(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, xc, uc, p0, x, u, t, w,
-                    sel, tp, tm, out):
+def _point_param_at(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, cmap, chk, xc, uc, p0, x, u,
+                    t, w, sel, tp, tm, out):
     """``_point_param`` as a real call, so that a ``try`` around it catches its exceptions."""
-    _point_param(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, xc, uc, p0, x, u, t, w,
-                 sel, tp, tm, out)
+    _point_param(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, cmap, chk, xc, uc, p0, x, u, t,
+                 w, sel, tp, tm, out)
 
 
-@njit(int64(*_FNS, JACOBIAN_FN, VECTOR_FN, VEC, VEC, VEC, int64, int64, MAT, float64, MAT, MAT,
-            _I64V, MAT, _I64V, int64), parallel=True, cache=True)
-def param_points(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, U, tau, Xs, W, sel, P,
+@njit(int64(*_FNS, JACOBIAN_FN, VECTOR_FN, VEC, VEC, VEC, int64, _I64V, int64, MAT, float64, MAT,
+            MAT, _I64V, MAT, _I64V, int64), parallel=True, cache=True)
+def param_points(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, cmap, chk, U, tau, Xs, W, sel, P,
                  status, workers):
     """Parameter part of the gradient at the N grid points, eq. (15) weighted:
     ``P[l, jj] = W[l]^T d[phi; F]/dp_{sel[jj]}`` at ``(x(l), u(l), t_l)``, with the slope
@@ -815,8 +824,8 @@ def param_points(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, U, tau, Xs,
     raised, or -1."""
     N = U.shape[0]
     for wk in prange(workers):
-        _param_range(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, chk, U, tau, Xs, W, sel,
-                     (wk * N) // workers, ((wk + 1) * N) // workers, P, status)
+        _param_range(phi, F0, g, h, dphip, dF0p, p, wg, wh, pexact, cmap, chk, U, tau, Xs, W,
+                     sel, (wk * N) // workers, ((wk + 1) * N) // workers, P, status)
     for l in range(N - 1, -1, -1):
         if status[l]:
             return l
@@ -836,10 +845,10 @@ def _terminal_part(Phi0, b, p, wb, with_phi0, chk, xc, uc, p0, x):
     return val
 
 
-@njit(int64(*_FNS, *_TERM, *_PDERIVS, VEC, VEC, VEC, VEC, int64, int64, MAT, float64, VEC, MAT,
-            MAT, VEC, MAT, _I64V, VEC), cache=True)
-def param_rest(phi, F0, g, h, Phi0, b, dphip, dF0p, dPhi0p, p, wg, wh, wb, pexact, chk, U, tau,
-               a, Xs, Fs, Fc, WS, sel, out):
+@njit(int64(*_FNS, *_TERM, *_PDERIVS, VEC, VEC, VEC, VEC, int64, _I64V, int64, MAT, float64,
+            VEC, MAT, MAT, VEC, MAT, _I64V, VEC), cache=True)
+def param_rest(phi, F0, g, h, Phi0, b, dphip, dF0p, dPhi0p, p, wg, wh, wb, pexact, cmap, chk, U,
+               tau, a, Xs, Fs, Fc, WS, sel, out):
     """The rest of dJ/dp after :func:`param_points`: the RK4 stage points 1..3 of the
     start-up steps (stage adjoints ``WS`` of :func:`adjoint`) and ``dPhi/dp`` at x(N)
     (eq. (9); user ``dPhi0p`` if ``pexact`` says so, central differences of the rest).
@@ -866,24 +875,30 @@ def param_rest(phi, F0, g, h, Phi0, b, dphip, dF0p, dPhi0p, p, wg, wh, wb, pexac
                         Fc[l], Z, K, Kc)
             for s in range(1, 4):
                 ts = t + (0.5 * tau if s < 3 else tau)
-                _point_param_at(phi, F0, g, h, dphip, dF0p, pw, wg, wh, pexact, chk, xc, uc,
-                                p0, Z[s], uw, ts, WS[3 * l + s - 1], sel, tp, tm, tmp)
+                _point_param_at(phi, F0, g, h, dphip, dF0p, pw, wg, wh, pexact, cmap, chk, xc,
+                                uc, p0, Z[s], uw, ts, WS[3 * l + s - 1], sel, tp, tm, tmp)
                 for jj in range(sel.size):
                     out[jj] += tmp[jj]
         except Exception:
             return failed_at(l)
     x = Xs[N]
     try:
-        with_phi0 = not (pexact & PEXACT_PHI0)
-        if not with_phi0:
+        ncol = 0
+        for jj in range(sel.size):
+            if cmap[sel[jj]] >= 0:
+                ncol += 1
+        if pexact & PEXACT_PHI0 and ncol:
             d = _call2(dPhi0p, x, pw, xc, uc, p0, chk)
-            if d.size != p.size:
+            if d.size != pexact >> 3:
                 raise CallableOutputError("terminal_cost_param_gradient returned an array of "
                                           "the wrong length")
             for jj in range(sel.size):
-                out[jj] += d[sel[jj]]
+                c = cmap[sel[jj]]
+                if c >= 0:
+                    out[jj] += d[c]
         for jj in range(sel.size):
             j = sel[jj]
+            with_phi0 = not (pexact & PEXACT_PHI0 and cmap[j] >= 0)
             v0 = pw[j]
             hc = H_CENTRAL * max(1.0, abs(v0))
             pw[j] = v0 + hc

@@ -417,21 +417,24 @@ class Discretization:
         dphip, dF0p, dPhi0p = pr.param_derivatives()
         pexact = ((K.PEXACT_PHI if pr.dynamics_param_jacobian is not None else 0)
                   | (K.PEXACT_F0 if pr.running_cost_param_gradient is not None else 0)
-                  | (K.PEXACT_PHI0 if pr.terminal_cost_param_gradient is not None else 0))
+                  | (K.PEXACT_PHI0 if pr.terminal_cost_param_gradient is not None else 0)
+                  | (pr.param_derivative_columns.size << 3))
+        cmap = np.full(pr.params.size, -1, dtype=np.int64)
+        cmap[pr.param_derivative_columns] = np.arange(pr.param_derivative_columns.size)
         f = self._fns
         P = np.empty((N, sel.size))
         status = np.zeros(N, dtype=np.int64)
         with self._parallel() as workers:
             step = K.param_points(f.dynamics, f.running_cost, f.inequality, f.equality, dphip,
-                                  dF0p, self._p, self._wg, self._wh, pexact, 0, tr.u, self.tau,
-                                  tr.x, W, sel, P, status, workers)
+                                  dF0p, self._p, self._wg, self._wh, pexact, cmap, 0, tr.u,
+                                  self.tau, tr.x, W, sel, P, status, workers)
         if step >= 0:
             raise self._param_failure(step)
         rest = np.empty(sel.size)
         st = K.param_rest(f.dynamics, f.running_cost, f.inequality, f.equality,
                           f.terminal_cost, f.final, dphip, dF0p, dPhi0p, self._p, self._wg,
-                          self._wh, self._wb, pexact, 0, tr.u, self.tau, self.coefficients,
-                          tr.x, tr.f, tr.fc, WS, sel, rest)
+                          self._wh, self._wb, pexact, cmap, 0, tr.u, self.tau,
+                          self.coefficients, tr.x, tr.f, tr.fc, WS, sel, rest)
         if st != K.OK:
             raise self._param_failure(K.failure_step(st), stages=True)
         dp = P.sum(axis=0) + rest

@@ -52,6 +52,22 @@ def _as_finite_vector(value, name: str) -> np.ndarray:
     return arr
 
 
+def _columns(value, n_p: int) -> np.ndarray:
+    """``param_derivative_columns`` as distinct int64 indices into params (None: all)."""
+    if value is None:
+        return np.arange(n_p, dtype=np.int64)
+    arr = np.asarray(value) if not isinstance(value, (str, bytes)) else np.asarray(0.5)
+    if arr.ndim != 1 or (arr.size and (arr.dtype == np.bool_
+                                       or not np.issubdtype(arr.dtype, np.integer))):
+        raise TypeError(f"param_derivative_columns must be a 1-D sequence of integer indices "
+                        f"into params, got {value!r}")
+    arr = arr.astype(np.int64)
+    if np.any((arr < 0) | (arr >= n_p)) or np.unique(arr).size != arr.size:
+        raise ValueError(f"param_derivative_columns must be distinct indices from 0 to "
+                         f"len(params) - 1 = {n_p - 1}, got {arr.tolist()}")
+    return arr
+
+
 def _check_jitted(fn, name: str):
     if fn is None:
         return None
@@ -126,15 +142,22 @@ class Problem:
         ``"ilqr"``, ``"ddp"`` (box QP per step) and ``"l-bfgs-b"``; the paper's
         CG/GD methods reject a bounded problem. The discretisation exposes them as
         ``u_lower``, ``u_upper`` (N, n_u).
-    dynamics_param_jacobian : numba function ``(x, u, t, p) -> array (n_x, n_p)``, optional
-        Exact ``d phi/dp`` (``n_p = len(params)``), for
+    dynamics_param_jacobian : numba function ``(x, u, t, p) -> array (n_x, n_c)``, optional
+        Exact ``d phi/dp`` for the ``n_c`` entries ``param_derivative_columns`` of ``p``
+        (column ``c`` for ``p[param_derivative_columns[c]]``), for
         :meth:`bptt.Discretization.param_gradient`.
-    running_cost_param_gradient : numba function ``(x, u, t, p) -> array (n_p,)``, optional
-        Exact ``dF0/dp`` of the integrand of eq. (1) (needs ``running_cost``).
-    terminal_cost_param_gradient : numba function ``(x, p) -> array (n_p,)``, optional
-        Exact ``dPhi0/dp`` (needs ``terminal_cost``). The parameter derivatives of
-        the penalties ``g, h, b`` of eqs. (8)-(9), and of a piece without its
-        derivative, are central differences.
+    running_cost_param_gradient : numba function ``(x, u, t, p) -> array (n_c,)``, optional
+        Exact ``dF0/dp`` of the integrand of eq. (1) for those entries (needs
+        ``running_cost``).
+    terminal_cost_param_gradient : numba function ``(x, p) -> array (n_c,)``, optional
+        Exact ``dPhi0/dp`` for those entries (needs ``terminal_cost``). The parameter
+        derivatives of the penalties ``g, h, b`` of eqs. (8)-(9), of a piece without
+        its derivative and of the entries outside ``param_derivative_columns`` are
+        central differences.
+    param_derivative_columns : sequence of int, optional
+        The entries of ``params`` the three callables above differentiate, in their
+        column order; default all (``n_c = len(params)``). For a long parameter array
+        (a model's tables) name just the design parameters.
 
     All callables must be ``@numba.njit`` functions taking C-contiguous
     float64 arrays (and ``t`` a float64) and returning a float64 or a fresh
@@ -169,7 +192,7 @@ class Problem:
                  dynamics_jacobian=None, running_cost_gradient=None, inequality_jacobian=None,
                  equality_jacobian=None, check_derivatives=True, step_check=None,
                  u_bounds=None, dynamics_param_jacobian=None, running_cost_param_gradient=None,
-                 terminal_cost_param_gradient=None):
+                 terminal_cost_param_gradient=None, param_derivative_columns=None):
         self.x0 = _as_finite_vector(x0, "x0")
         if self.x0.size == 0:
             raise ValueError("x0 must have at least one state, got an empty array")
@@ -217,6 +240,10 @@ class Problem:
                 raise ValueError(f"{deriv} is given but {base} is not: it differentiates "
                                  f"{base}; pass {base}= too, or drop {deriv}")
 
+        self.param_derivative_columns = _columns(param_derivative_columns, self.params.size)
+        # as given (None: all entries, whatever the length of params after a replace)
+        self._columns_given = (None if param_derivative_columns is None
+                               else self.param_derivative_columns.copy())
         for name in _checks.ROLES:
             fn = getattr(self, name)
             if fn is not None:
@@ -236,7 +263,8 @@ class Problem:
             raise TypeError(f"step_check must be a callable (tau, order) or None, got "
                             f"{type(step_check).__name__}")
         self.step_check = step_check
-        for name in ("x0", "params", "inequality_weight", "equality_weight", "final_weight"):
+        for name in ("x0", "params", "inequality_weight", "equality_weight", "final_weight",
+                     "param_derivative_columns"):
             getattr(self, name).flags.writeable = False
         self._frozen = True
 
@@ -289,7 +317,8 @@ class Problem:
                "equality", "final", "inequality_weight", "equality_weight", "final_weight",
                "params", "dynamics_jacobian", "running_cost_gradient", "inequality_jacobian",
                "equality_jacobian", "step_check", "u_bounds", "dynamics_param_jacobian",
-               "running_cost_param_gradient", "terminal_cost_param_gradient")
+               "running_cost_param_gradient", "terminal_cost_param_gradient",
+               "param_derivative_columns")
 
     def replace(self, **changes) -> "Problem":
         """A new, fully checked Problem with some constructor arguments changed, e.g.
@@ -299,6 +328,7 @@ class Problem:
             raise TypeError(f"replace() got unknown Problem arguments {sorted(unknown)} "
                             f"(known: {', '.join(self._FIELDS)}, check_derivatives)")
         kw = {name: getattr(self, name) for name in self._FIELDS}
+        kw["param_derivative_columns"] = self._columns_given
         kw.update(changes)
         return Problem(**kw)
 

@@ -292,3 +292,47 @@ def test_no_parameters_gives_an_empty_gradient():
     assert dp.shape == (0,)
     J2, G2 = disc.value_and_gradient(np.full((10, 1), 0.5))
     assert J == J2 and np.array_equal(G, G2)
+
+
+@njit(cache=True)
+def pnl_dPhi0_dp0124(x, p):
+    d = np.zeros(4)
+    d[3] = x[0] * x[0]
+    return d
+
+
+@njit(cache=True)
+def pnl_dphi_dp0124(x, u, t, p):
+    J = np.zeros((2, 4))
+    J[0, 0] = u[0]
+    J[1, 1] = -np.sin(x[0])
+    J[1, 2] = -x[1]
+    return J
+
+
+def test_derivatives_for_some_columns_only():
+    """param_derivative_columns: the callables return the columns of the named entries; the
+    others are differenced. Same gradient as all by differences."""
+    pr = make_pnl(terminal_cost_param_gradient=pnl_dPhi0_dp0124,
+                  dynamics_param_jacobian=pnl_dphi_dp0124, param_derivative_columns=[0, 1, 2, 4])
+    assert pr.param_derivative_columns.tolist() == [0, 1, 2, 4]
+    assert pr.replace(final_weight=10.0).param_derivative_columns.tolist() == [0, 1, 2, 4]
+    u = pnl_control(N)
+    for order in (1, 3):
+        part = bptt.discretize(pr, N, order=order, jacobian="analytic")
+        fd = bptt.discretize(make_pnl(), N, order=order, jacobian="analytic")
+        for sel in (None, [4], [3, 5], [2, 4, 5]):
+            a, b = part.param_gradient(u, sel)[2], fd.param_gradient(u, sel)[2]
+            assert np.max(np.abs(a - b)) < 1e-8 * np.max(np.abs(b)), (sel, a, b)
+
+
+def test_bad_param_derivative_columns():
+    with pytest.raises(ValueError, match="param_derivative_columns must be distinct indices"):
+        make_pnl(param_derivative_columns=[4, 4])
+    with pytest.raises(ValueError, match="param_derivative_columns must be distinct indices"):
+        make_pnl(param_derivative_columns=[6])
+    with pytest.raises(TypeError, match="param_derivative_columns must be a 1-D sequence"):
+        make_pnl(param_derivative_columns=[1.0])
+    with pytest.raises(ValueError, match=r"terminal_cost_param_gradient must return shape "
+                                         r"\(2,\)"):
+        make_pnl(terminal_cost_param_gradient=pnl_dPhi0_dp0124, param_derivative_columns=[3, 4])

@@ -115,22 +115,23 @@ def _check_param_derivatives(pr):
                 continue
             if not (np.all(np.isfinite(D)) and np.all(np.isfinite(f0))):
                 continue
-            D = D.reshape(-1, p.size)
-            for j in range(p.size):
+            cols_of = pr.param_derivative_columns
+            D = D.reshape(-1, cols_of.size)
+            for c, j in enumerate(cols_of):
                 scale = max(1.0, abs(p[j]))
                 cols = [_central_p(fn, args, j, h * scale)
                         for h in (K.H_CENTRAL, 1e-3 * K.H_CENTRAL ** 0.5)]
-                ref = np.maximum(1.0, np.maximum(np.abs(D[:, j]), np.abs(cols[0])))
+                ref = np.maximum(1.0, np.maximum(np.abs(D[:, c]), np.abs(cols[0])))
                 ref = np.maximum(ref, np.abs(f0) / scale)
-                bad = np.all([np.abs(D[:, j] - c) > DERIVATIVE_RTOL * ref for c in cols],
+                bad = np.all([np.abs(D[:, c] - col) > DERIVATIVE_RTOL * ref for col in cols],
                              axis=0)
                 if np.any(bad):
                     r = int(np.flatnonzero(bad)[0])
-                    entry = f"[{j}]" if D.shape[0] == 1 and deriv != "dynamics_param_jacobian" \
-                        else f"[{r}, {j}]"
+                    entry = f"[{c}]" if D.shape[0] == 1 and deriv != "dynamics_param_jacobian" \
+                        else f"[{r}, {c}]"
                     where = "x = x0" if two else f"x = x0, u = {PROBE_U[t > 0]:g}, t = {t:g}"
                     raise ValueError(
-                        f"{deriv}{entry} = {D[r, j]:.9g} at the probe point {where}, but "
+                        f"{deriv}{entry} = {D[r, c]:.9g} at the probe point {where}, but "
                         f"central differences of {base} give d {base} / d p[{j}] = "
                         f"{cols[0][r]:.9g}: the derivative is wrong (or pass "
                         "check_derivatives=False to skip this check)")

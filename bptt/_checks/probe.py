@@ -27,12 +27,12 @@ SHAPES = {
                             "(n_g, n_x + n_u), n_g = len(inequality(...))"),
     "equality_jacobian": (lambda pr, ln: (ln.get("equality", 0), pr.n_x + pr.n_u),
                           "(n_h, n_x + n_u), n_h = len(equality(...))"),
-    "dynamics_param_jacobian": (lambda pr, ln: (pr.n_x, pr.params.size),
-                                "(n_x, n_p), n_p = len(params)"),
-    "running_cost_param_gradient": (lambda pr, ln: (pr.params.size,),
-                                    "(n_p,), n_p = len(params)"),
-    "terminal_cost_param_gradient": (lambda pr, ln: (pr.params.size,),
-                                     "(n_p,), n_p = len(params)"),
+    "dynamics_param_jacobian": (lambda pr, ln: (pr.n_x, pr.param_derivative_columns.size),
+                                "(n_x, n_c), n_c = len(param_derivative_columns)"),
+    "running_cost_param_gradient": (lambda pr, ln: (pr.param_derivative_columns.size,),
+                                    "(n_c,), n_c = len(param_derivative_columns)"),
+    "terminal_cost_param_gradient": (lambda pr, ln: (pr.param_derivative_columns.size,),
+                                     "(n_c,), n_c = len(param_derivative_columns)"),
 }
 #: the controls of the probe: u = 0 at t = 0 (where the outputs must be finite), else 0.1
 PROBE_U = (0.0, 0.1)

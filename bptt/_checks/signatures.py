@@ -36,11 +36,11 @@ ROLES = {
     "equality_jacobian": (VEC4, sig.MAT, "dh(x, u, t, p) -> float64[:, ::1] of shape "
                                          "(n_h, n_x + n_u)"),
     "dynamics_param_jacobian": (VEC4, sig.MAT, "dphi/dp(x, u, t, p) -> float64[:, ::1] of "
-                                               "shape (n_x, n_p)"),
+                                               "shape (n_x, n_c)"),
     "running_cost_param_gradient": (VEC4, sig.VEC, "dF0/dp(x, u, t, p) -> float64[::1] of "
-                                                   "length n_p"),
+                                                   "length n_c"),
     "terminal_cost_param_gradient": (VEC2, sig.VEC, "dPhi0/dp(x, p) -> float64[::1] of "
-                                                    "length n_p"),
+                                                    "length n_c"),
 }
 _ARGS_TEXT = {4: "x, u, p C-contiguous float64 arrays and t a float64",
               2: "x, p C-contiguous float64 arrays"}
