@@ -72,7 +72,8 @@ class OptimizeResult:
                              f"{self.status.value!r}, got {self.success!r}")
 
     def __repr__(self):
-        return (f"OptimizeResult(method={self.method!r}, cost={self.cost:.10g}, "
+        design = "" if self.design is None else f", design={np.array2string(self.design)}"
+        return (f"OptimizeResult(method={self.method!r}, cost={self.cost:.10g}{design}, "
                 f"n_iter={self.n_iter}, status={self.status.value!r}, message={self.message!r})")
 
 
