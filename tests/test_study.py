@@ -120,7 +120,7 @@ def test_case_rows_are_checked():
     assert [c.name for c in CASES.values() if not c.depends_on] == ["fig1", "fig6"]
 
 
-def _cli(*args, timeout=120):
+def _cli(*args, timeout=600):   # a hang guard: imports and compiles on a loaded machine
     env = {**os.environ, "PYTHONPATH": ROOT}
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
@@ -178,7 +178,9 @@ def test_sigint_mid_run_keeps_the_old_output(tmp_path):
             pytest.fail("the run ended before it could be interrupted:\n" + proc.stdout.read())
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=120)
+    # a hang guard, not a timing: the interrupt lands when the run is back in Python, which
+    # on a loaded machine with a cold numba cache can be minutes (compiles do not yield)
+    proc.communicate(timeout=600)
     assert proc.returncode != 0
     assert _contents(out) == before
     assert len([f for f in os.listdir(partial) if f.endswith(".npz")]) >= 3

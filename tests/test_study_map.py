@@ -111,7 +111,7 @@ def test_kill_and_resume(reference, tmp_path, sig):
             break
         time.sleep(0.05)
     p.send_signal(sig)
-    stdout, _ = p.communicate(timeout=120)
+    stdout, _ = p.communicate(timeout=600)   # hang guard
     if sig == signal.SIGINT:   # the client stops cleanly, says so, and exits 130
         assert p.returncode == 130 and "interrupted" in stdout, stdout
     done = [f for f in os.listdir(tasks) if f.endswith(".npz")]
@@ -174,7 +174,7 @@ def test_worker_killed_mid_task(client, reference, tmp_path):
     assert killed, "no task was seen running on a worker"
     assert (s["done"], s["failed"]) == (7, 0)
     assert_same(load(str(tmp_path)), reference)
-    client.wait_for_workers(2, timeout=60)   # the nanny restarted it; later tests get two
+    client.wait_for_workers(2, timeout=300)  # the nanny restarted it; later tests get two
 
 
 def _flaky_body(s, steer=None):
@@ -226,7 +226,7 @@ def test_bad_grid_file_one_line_error(tmp_path, text, ext, needle):
     assert needle in str(e.value) and "\n" not in str(e.value)
     out = tmp_path / "never"
     p = _cli("--grid", str(path), "--workers", "0", "--out", str(out))
-    _, err = p.communicate(timeout=120)
+    _, err = p.communicate(timeout=600)   # hang guard
     assert p.returncode == 2
     errors = [ln for ln in err.splitlines() if "error:" in ln]
     assert len(errors) == 1 and needle in errors[0], err
@@ -237,7 +237,7 @@ def test_unreachable_scheduler_one_line_error(tmp_path):
     out = tmp_path / "never"
     t0 = time.time()
     p = _cli("--grid", "tiny", "--scheduler", "tcp://127.0.0.1:9", "--out", str(out))
-    _, err = p.communicate(timeout=120)
+    _, err = p.communicate(timeout=600)   # hang guard
     assert p.returncode == 2 and time.time() - t0 < 60
     errors = [ln for ln in err.splitlines() if "error:" in ln]
     assert len(errors) == 1 and "no dask scheduler reachable" in errors[0], err
