@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["metrics", "corridor_metrics", "convergence_summary", "claims", "verdict", "understeer_angle",
-           "road_error", "NOT_TESTED"]
+           "road_error", "NOT_TESTED", "claim_run_rows", "adams_verdict", "speed_verdict", "cg_reach",
+           "cg_verdict"]
 
 def metrics(rec: dict, ref: dict | None, t_split: float | None = None) -> dict:
     """The figures of the results file for one trajectory.
@@ -114,7 +115,7 @@ def _chains(results):
     return {"converged": results["cases"], "budget": results["budget"]}
 
 
-def claims(results, records=None) -> list:
+def claims(results, records=None, claim_runs=None) -> list:
     """The claims of Sec. V.C, each judged on both stored chains.
 
     Every row: ``id``, ``claim`` (short), ``quote`` (the paper's words, from its text),
@@ -126,8 +127,9 @@ def claims(results, records=None) -> list:
     Claims 1–5 are about optimal controls: the verdict is the converged chain's, the
     budgeted chain's (M iterations from u = 0, the paper's budget) is ``verdict_other``.
     Claim 6 is about iteration counts at the paper's budget; claim 7 is judged on test
-    problems solved to convergence; claims 8–11 are stated in the paper but not tested
-    by the stored runs (verdict "not tested", with what would test them).
+    problems solved to convergence; claims 8–11 are judged on ``claim_runs`` (the contents
+    of ``claims.json``, written by :mod:`bptt.study.paper.claim_runs`; see
+    :func:`claim_run_rows`), and are "not tested" without it.
 
     ``records`` (the trajectories of ``load``) add the tests that need trajectories: the
     error against the road curve (claim 1), the contact count over a range of thresholds
@@ -386,24 +388,196 @@ def claims(results, records=None) -> list:
                  "verdict_other": "–", "measured_other": "", "judged_on": "LQ and parallel reactions, converged",
                  "other_on": "–"})
 
-    # 8-11: stated in the paper, not tested by the stored runs
-    for cid, claim, quote, need in (
-            ("8", "8. Higher Adams orders gave no notable improvement on the vehicle",
-             "the simple first-order Adams method is used, because the higher-order Adams methods have not given "
-             "notable improvements for the particular example",
-             "vehicle runs with k ≥ 2; chapter 5 finds the car's wheel-spin eigenvalues outside the stability "
-             "intervals of k ≥ 2 at τ = 3 ms, so such runs would need a smaller step"),
-            ("9", "9. Qualitatively similar results at lower μ",
-             "Qualitatively similar results to those in Figs. 2-5 have been obtained for lower μ values, as well",
-             "runs of Figs. 2–5 at μ < 0.6 (chapter 6's widget does 25 iterations at any μ, not an optimum)"),
-            ("10", "10. The 7-DOF model makes the run about four times faster",
-             "it can be reduced by four times if the simplified 7 DOF vehicle dynamics model [5] is used",
-             "a timed optimisation with bptt.vehicle.model7 against model10 (a benchmark, not a stored run)"),
-            ("11", "11. Dai–Yuan is the fastest CG formula on the vehicle",
-             "A comparison of these methods on the vehicle dynamics control example [25] have pointed that the "
-             "following Dai-Yuan approach gives the fastest convergence",
-             "vehicle runs with the other CG formulas; chapter 4 compares them on LQ and parallel reactions only")):
-        rows.append({"id": cid, "claim": claim, "quote": quote, "test": f"would need: {need}", "threshold": "–",
-                     "origin": "–", "measured": "no stored run", "margin": "–", "verdict": NOT_TESTED,
-                     "verdict_other": "–", "measured_other": "", "judged_on": "–", "other_on": "–"})
+    # 8-11: judged on the runs of bptt.study.paper.claim_runs (claims.json), if given
+    rows += claim_run_rows(claim_runs, results, {"2a": j2a, "2b": j2b, "2c": j2c, "2d": j2d})
+    return rows
+
+
+#: thresholds of claims 8-11, written down before their runs were made
+BEFORE = "fixed before the runs of bptt.study.paper.claim_runs were made (the book's reading of the paper's words)"
+ADAMS_J_REL = 0.01          # claim 8: a "notable" fall of the re-simulated cost
+ADAMS_DY_M = 0.05           # claim 8: a "notable" change of the re-simulated path, peak |dY|
+SPEED_BAND = (3.0, 5.0)     # claim 10: "about four times", +-25 %
+SPEED_FASTER = 1.5          # claim 10: 'partly' if the 7-DOF run is still this much faster
+CG_REACH = 0.01             # claim 11: "fastest" = first to within 1 % of the best cost of all
+
+_PAPER_ROWS = (
+    ("8", "8. Higher Adams orders gave no notable improvement on the vehicle",
+     "the simple first-order Adams method is used, because the higher-order Adams methods have not given "
+     "notable improvements for the particular example",
+     "vehicle runs with k ≥ 2; chapter 5 finds the car's wheel-spin eigenvalues outside the stability "
+     "intervals of k ≥ 2 at τ = 3 ms, so such runs need a smaller step"),
+    ("9", "9. Qualitatively similar results at lower μ",
+     "Qualitatively similar results to those in Figs. 2-5 have been obtained for lower μ values, as well",
+     "runs of Figs. 2–5 at μ < 0.6"),
+    ("10", "10. The 7-DOF model makes the run about four times faster",
+     "it can be reduced by four times if the simplified 7 DOF vehicle dynamics model [5] is used",
+     "a timed optimisation with bptt.vehicle.rhs7 against rhs10"),
+    ("11", "11. Dai–Yuan is the fastest CG formula on the vehicle",
+     "A comparison of these methods on the vehicle dynamics control example [25] have pointed that the "
+     "following Dai-Yuan approach gives the fastest convergence",
+     "vehicle runs with the other CG formulas"),
+)
+
+
+def adams_verdict(runs, base_key):
+    """Claim 8 on the ``runs`` of ``claims.json["adams_vehicle"]`` against the k = 1 run
+    ``base_key``: ``(verdict, largest relative fall of the re-simulated J, largest peak
+    |dY| of the re-simulated path)`` over the runs with k >= 2."""
+    base = runs[base_key]
+    hi = [r for r in runs.values() if r["order"] >= 2]
+    fall = max((base["fine_cost"] - r["fine_cost"]) / abs(base["fine_cost"]) for r in hi)
+    key = ("fine_peak_dY_vs_k1_same_step_m" if all(r["N"] == base["N"] for r in hi)
+           else "fine_peak_dY_vs_k1_paper_step_m")
+    dY = max(r[key] for r in hi)
+    better_J, other_path = fall > ADAMS_J_REL, dY > ADAMS_DY_M
+    return (verdict(not better_J and not other_path, not better_J), fall, dY)
+
+
+def speed_verdict(ratio):
+    """Claim 10 from the ratio of median times 10-DOF / 7-DOF."""
+    lo, hi = SPEED_BAND
+    return verdict(lo <= ratio <= hi, ratio >= SPEED_FASTER)
+
+
+def cg_reach(case_runs, reach=CG_REACH):
+    """Per CG formula: ``(iterations, seconds)`` to a cost within ``reach`` of the best cost any
+    formula reached (``None``: never), and that best cost."""
+    best = min(min(r["cost"]) for r in case_runs.values())
+    target = best + reach * abs(best)
+    out = {}
+    for m, r in case_runs.items():
+        J = np.minimum.accumulate(np.asarray(r["cost"], float))
+        hit = np.flatnonzero(J <= target)
+        out[m] = (int(hit[0]), float(r["time"][hit[0]])) if hit.size else (None, None)
+    return out, best
+
+
+def cg_verdict(cases, method="dai-yuan"):
+    """Claim 11: ``method`` is fastest on a (case, measure) if no other formula reaches the
+    target in fewer iterations (seconds); returns ``(verdict, {(case, measure): fastest?})``."""
+    wins = {}
+    for case, runs in cases.items():
+        reach, _ = cg_reach(runs)
+        for j, measure in enumerate(("iterations", "time")):
+            val = {m: (np.inf if v[j] is None else v[j]) for m, v in reach.items()}
+            wins[(case, measure)] = bool(np.isfinite(val[method]) and
+                                         val[method] <= min(v for m, v in val.items() if m != method))
+    return verdict(all(wins.values()), any(wins.values())), wins
+
+
+def _rank(chain):
+    return sorted(("fig2", "fig3", "fig4", "fig5"), key=lambda n: chain[n]["rms_ey_m"])
+
+
+def claim_run_rows(data, results, judges) -> list:
+    """Rows of claims 8–11 from ``data`` (``claims.json``; None: "not tested")."""
+    data = data or {}
+    rows = []
+
+    def row(i, test, threshold, measured, margin, v, v_other="–", m_other="", on="–", other_on="–",
+            origin=BEFORE):
+        cid, claim, quote, need = _PAPER_ROWS[i]
+        return {"id": cid, "claim": claim, "quote": quote, "test": test, "threshold": threshold,
+                "origin": origin, "measured": measured, "margin": margin, "verdict": v,
+                "verdict_other": v_other, "measured_other": m_other, "judged_on": on, "other_on": other_on}
+
+    def untested(i):
+        r = row(i, f"would need: {_PAPER_ROWS[i][3]}", "–", "no stored run", "–", NOT_TESTED, origin="–")
+        return r
+
+    a = data.get("adams_vehicle")
+    if a:
+        runs, st = a["runs"], a["setting"]
+        small, paper_n = st["small_N"], st["paper_N"]
+        same, paper_k1 = f"k1_N{small}", f"k1_N{paper_n}"
+        v, fall, dY = adams_verdict({k: r for k, r in runs.items() if r["N"] == small}, same)
+        vo, fall_o, dY_o = adams_verdict({**{k: r for k, r in runs.items() if r["order"] >= 2},
+                                          paper_k1: runs[paper_k1]}, paper_k1)
+        tau_ms = 1e3 * runs[same]["tau_s"]
+        meas = ("; ".join(f"k = {r['order']}, τ = {1e3 * r['tau_s']:g} ms: J {r['cost']:.5g}, re-simulated "
+                          f"{r['fine_cost']:.5g}, model error {r['model_error_Y_m']:.1e} m"
+                          for r in runs.values())
+                + f"; largest fall of the re-simulated J against k = 1 at τ = {tau_ms:g} ms: {100 * fall:+.2f} %, "
+                  f"largest change of the path {dY:.3f} m")
+        rows.append(row(0, f"the Fig. 1 problem optimised (L-BFGS-B from u = 0, the converged runs' stopping "
+                           f"test) with k = 1, 2, 3 at τ = {tau_ms:g} ms (stable for k = 3) and k = 1 at 3 ms; "
+                           f"each optimum re-simulated with k = {st['fine_order']} on a grid {st['fine_N'] // small}× "
+                           "finer; 'notable': the re-simulated J of k ≥ 2 more than 1 % below k = 1's, or its "
+                           "path more than 0.05 m from k = 1's",
+                        "1 %; 0.05 m", meas,
+                        f"{100 * (ADAMS_J_REL - fall):+.2f} % of J; {ADAMS_DY_M - dY:+.3f} m", v, vo,
+                        f"against k = 1 at 3 ms: fall {100 * fall_o:+.2f} %, path change {dY_o:.3f} m",
+                        f"same step, τ = {tau_ms:g} ms", "k = 1 at the paper's 3 ms (the step changes too)"))
+    else:
+        rows.append(untested(0))
+
+    lm = data.get("lower_mu")
+    if lm:
+        mu = lm["setting"]["mu"]
+
+        def judge9(low, ref):
+            alias = {**low, "passive_mu06": low["passive"]}
+            sub = {k: (judges[k](alias, "")[0], judges[k](ref, "")[0]) for k in ("2a", "2b", "2c", "2d")}
+            same_rank = _rank(low) == _rank(ref)
+            red = {n: (low[n]["rms_ey_m"] < low["passive"]["rms_ey_m"],
+                       ref[n]["rms_ey_m"] < ref["passive_mu06"]["rms_ey_m"]) for n in ("fig2", "fig3", "fig4", "fig5")}
+            same_red = all(x == y for x, y in red.values())
+            same_sub = all(x == y for x, y in sub.values())
+            parts = (same_rank, same_red, same_sub)
+            txt = (f"rank by RMS error at μ = {mu:g}: {', '.join(_rank(low))}; at 0.6: {', '.join(_rank(ref))}; "
+                   "below the passive car's error: " + ", ".join(
+                       f"{n} {'yes' if x else 'no'} ({'yes' if y else 'no'} at 0.6)" for n, (x, y) in red.items())
+                   + "; sub-claims at μ = %g (at 0.6): " % mu + ", ".join(f"{k} {x} ({y})" for k, (x, y) in sub.items())
+                   + f"; RMS error passive {low['passive']['rms_ey_m']:.3f} m, " + ", ".join(
+                       f"{n} {low[n]['rms_ey_m']:.3f} m" for n in ("fig2", "fig3", "fig4", "fig5")))
+            return verdict(all(parts), any(parts)), txt, f"{sum(parts)} of 3 checks"
+        v, meas, marg = judge9(lm["cases"], results["cases"])
+        vb, measb, _ = judge9(lm["budget"], results["budget"])
+        rows.append(row(1, f"Figs. 2–5 at μ = {mu:g} with the stored chain (M Dai–Yuan iterations from u = 0, "
+                           "then L-BFGS-B to the stopping test; Fig. 1 steering and path as stored), against the "
+                           "stored runs at μ = 0.6: the same ranking of the four actuators by RMS error, the same "
+                           "reductions against the passive car, and the same verdicts of sub-claims 2a–2d",
+                        "all three the same", meas, marg, v, vb, measb, "converged runs",
+                        f"after the M Dai–Yuan iterations (against the stored budgeted runs)"))
+    else:
+        rows.append(untested(1))
+
+    ms = data.get("model7_speed")
+    if ms:
+        jf, ja = ms["jacobians"]["forward"], ms["jacobians"]["analytic"]
+        st = ms["setting"]
+
+        def txt(j):
+            return (f"median of {st['repeats']} runs of {st['iterations']} iterations: 10-DOF "
+                    f"{j['10dof']['median_wall_s']:.2f} s, 7-DOF {j['7dof']['median_wall_s']:.2f} s (×{j['ratio_wall']:.2f}; "
+                    f"CPU ×{j['ratio_cpu']:.2f}; one gradient ×{j['ratio_gradient']:.2f})")
+        rows.append(row(2, "the Fig. 2 case (ARS + TVD, μ = 0.6) by the same number of Dai–Yuan iterations from "
+                           "u = 0 with rhs10 and with rhs7, one thread, medians of ≥ 5 timed runs; ratio of the "
+                           "median wall times in [3, 5] ('about four'); 'partly' if ≥ 1.5",
+                        "[3, 5]; 1.5", "forward differences (the paper's): " + txt(jf),
+                        f"×{jf['ratio_wall']:.2f} against [3, 5]", speed_verdict(jf["ratio_wall"]),
+                        speed_verdict(ja["ratio_wall"]), "exact Jacobians: " + txt(ja),
+                        "forward-difference Jacobians (the paper's)", "exact Jacobians (the package's)"))
+    else:
+        rows.append(untested(2))
+
+    cg = data.get("cg_formulas")
+    if cg:
+        v, wins = cg_verdict(cg["cases"])
+        parts = []
+        for case, runs in cg["cases"].items():
+            reach, best = cg_reach(runs)
+            parts.append(f"{case} (best J {best:.5g}): " + ", ".join(
+                f"{m} " + ("never" if it is None else f"{it} it. / {sec:.1f} s") for m, (it, sec) in reach.items()))
+        meas = "; ".join(parts) + "; Dai–Yuan fastest on " + ", ".join(
+            f"{c} by {m}: {'yes' if w else 'no'}" for (c, m), w in wins.items())
+        rows.append(row(3, f"Dai–Yuan, Fletcher–Reeves, Polak–Ribière (PR+) and Hestenes–Stiefel with SuperSAB and "
+                           f"β_max = {cg['setting']['beta_max']:g}, {cg['setting']['iterations']} iterations from "
+                           "u = 0 on the Fig. 1 and Fig. 2 cases; 'fastest': fewest iterations (and, separately, "
+                           "seconds) to within 1 % of the best cost any formula reached",
+                        "1 % of the best", meas, f"fastest on {sum(wins.values())} of {len(wins)}", v,
+                        on="iterations and time, Figs. 1 and 2"))
+    else:
+        rows.append(untested(3))
     return rows
