@@ -18,7 +18,9 @@ and ``claims.npz`` (the optimised controls, so that tests can re-evaluate them) 
 - ``model`` (claim 10): :func:`model_benchmark`, a timed Dai–Yuan run on the Fig. 2
   case with the 10-DOF model against the 7-DOF model (``bptt.vehicle.rhs7``);
 - ``cg`` (claim 11): the CG formulas of :mod:`bptt.directions` with the same step rule
-  (SuperSAB, eq. (38)) on the Fig. 1 and Fig. 2 cases, cost against iteration and time.
+  (SuperSAB, eq. (38)) on the Fig. 1 and Fig. 2 cases, cost against iteration and time;
+- ``exit``: Fig. 7 with the exit conditions (45) that the stored run leaves out
+  (:func:`exit_study`).
 
 Judged in :func:`bptt.study.paper.claims.claims`; every part keeps its finished
 result in ``out/.partial/`` so that an interrupted run resumes.
@@ -46,10 +48,10 @@ from ..manoeuvres import (control_bounds, control_bounds_jacobian, driver_rhs,
                           tracking_cost, tracking_cost_gradient)
 from .claims import metrics
 
-__all__ = ["PARTS", "fig1_problem", "adams_study", "mu_study", "model_benchmark", "cg_study", "run",
+__all__ = ["PARTS", "fig1_problem", "adams_study", "mu_study", "model_benchmark", "cg_study", "exit_study", "run",
            "tracking_cost7", "tracking_cost7_gradient", "fine_evaluation", "main"]
 
-PARTS = ("adams", "mu", "model", "cg")
+PARTS = ("adams", "mu", "model", "cg", "exit")
 FILE, ARRAYS = "claims.json", "claims.npz"
 #: CG formulas of claim 11 (names of :func:`bptt.minimize`)
 CG_METHODS = ("dai-yuan", "fletcher-reeves", "polak-ribiere", "hestenes-stiefel")
@@ -76,20 +78,25 @@ def fig1_problem(s: Setting, tau):
     return man.problem(driver_rhs, vehicle.initial_state(man.U0, s.vp), TF, p, "tracking")
 
 
-def _resample(u, N_to):
-    """Controls sampled at ``t_i = i tf / N`` moved to ``N_to`` steps by linear
-    interpolation (held at the last sample): the smooth control the samples stand for."""
+def _resample(u, N_to, hold=False):
+    """Controls sampled at ``t_i = i tf / N`` moved to ``N_to`` steps: by linear
+    interpolation (held at the last sample), the smooth control that the Adams–Bashforth
+    formulas of k >= 2 treat the samples as; ``hold``: each sample held over its step, the
+    piecewise-constant control of :func:`bptt.discretize`."""
     N_from = u.shape[0]
-    t_from = np.arange(N_from) * (TF / N_from)
     t_to = np.arange(N_to) * (TF / N_to)
+    if hold:
+        idx = np.minimum((t_to * (N_from / TF) + 1e-9).astype(int), N_from - 1)
+        return np.ascontiguousarray(u[idx])
+    t_from = np.arange(N_from) * (TF / N_from)
     return np.ascontiguousarray(np.column_stack([np.interp(t_to, t_from, u[:, j])
                                                  for j in range(u.shape[1])]))
 
 
-def fine_evaluation(disc_fine, u, t_grid):
+def fine_evaluation(disc_fine, u, t_grid, hold=False):
     """``(J, Y at t_grid, phi at t_grid)`` of the controls ``u`` re-simulated on
     ``disc_fine`` (controls resampled by :func:`_resample`)."""
-    tr = disc_fine.trajectory(_resample(u, disc_fine.N))
+    tr = disc_fine.trajectory(_resample(u, disc_fine.N, hold))
     t_f = np.arange(disc_fine.N + 1) * (TF / disc_fine.N)
     x = _finite(tr.x, "fine re-simulation")
     return (float(tr.cost), np.interp(t_grid, t_f, x[:, IY]), np.interp(t_grid, t_f, x[:, vehicle.IPHI]))
@@ -130,10 +137,13 @@ def adams_study(s: Setting, orders=(1, 2, 3), fine_factor=4, max_iter=1500, ftol
         x = _finite(r.states, key)
         tn = np.arange(n + 1) * (TF / n)
         J_fine, Y_fine, phi_fine = fine_evaluation(fine, u, t_cmp)
+        J_hold, Y_hold, _ = fine_evaluation(fine, u, t_cmp, hold=True)
         Y_own = np.interp(t_cmp, tn, x[:, IY])
         XR, YR = s.manoeuvre.reference(t_cmp)
         out[key] = {"order": k, "N": n, "tau_s": TF / n, "cost": float(r.cost), "fine_cost": J_fine,
                     "model_error_Y_m": float(np.max(np.abs(Y_own - Y_fine))),
+                    "fine_cost_hold": J_hold,
+                    "model_error_Y_hold_m": float(np.max(np.abs(Y_own - Y_hold))),
                     "fine_rms_ey_m": float(np.sqrt(np.mean((Y_fine - YR) ** 2))),
                     "fine_peak_roll_deg": float(np.degrees(np.max(np.abs(phi_fine)))),
                     "iterations": int(r.n_iter), "status": r.status, "wall_time_s": round(wall, 2),
@@ -150,7 +160,8 @@ def adams_study(s: Setting, orders=(1, 2, 3), fine_factor=4, max_iter=1500, ftol
     return ({"setting": {"case": "fig1", "orders": list(orders), "paper_N": N, "small_N": n_small,
                          "fine_N": fine_N, "fine_order": k_hi, "method": "l-bfgs-b from u = 0",
                          "ftol": ftol, "window": window, "max_iter": max_iter,
-                         "control_resampling": "linear interpolation of the samples"},
+                         "control_resampling": "linear interpolation of the samples (judged); "
+                                               "each sample held over its step (reported, *_hold)"},
              "step_check": checks, "runs": out}, arrays)
 
 
@@ -299,6 +310,60 @@ def cg_study(s: Setting, recs, iterations=400, methods=CG_METHODS, log=print):
              "cases": out}, {})
 
 
+# -- Fig. 7 with the exit conditions (45) -------------------------------------------------
+def exit_study(s: Setting, recs, weights=(10.0, 100.0, 1000.0), max_iter=1000, ilqr_iter=10,
+               ftol=1e-4, window=50, log=print):
+    """Fig. 7 (TVD, Fig. 1 steering, roll cost (43) and corridor (44)) with the exit
+    conditions (45), from the stored optimum without them.
+
+    1. Can (45) be met at all? The same problem with ``K_phi = 0`` (only the exit penalty,
+       the corridor and the tiny effort left), L-BFGS-B to the stopping test.
+    2. Continuation on the exit weight ``weights`` (L-BFGS-B, each from the previous
+       optimum), then ``ilqr_iter`` iLQR iterations from the last.
+    Per run: the total J, the roll part (the same controls on the problem without (45)),
+    Y(t_f), dY/dt(t_f) and the peak roll."""
+    c = dataclasses.replace(CASES["fig7"], exit=True)
+    df = np.ascontiguousarray(recs["fig1"]["delta_f"][:N], float)
+    u_stored = np.ascontiguousarray(recs["fig7"]["u"], float)
+    free = CASES["fig7"].build(s, df)                 # the stored problem, no (45)
+
+    def describe(disc, r, label, states=None, u=None, cost=None, n_iter=None, status=None):
+        if r is not None:
+            states, u, cost, n_iter, status = r.states, r.u, r.cost, r.n_iter, r.status
+        rec = record(_finite(states, label), u, disc.t, disc.problem.params, c.actuators)
+        out = {"cost": float(cost), "roll_cost": float(free.cost(u)),
+               "final_Y_m": float(rec["Y"][-1]), "final_vy_ms": float(rec["vY"][-1]),
+               "peak_roll_deg": float(np.degrees(np.max(np.abs(rec["phi"])))),
+               "iterations": int(n_iter), "status": status}
+        log(f"Fig. 7 with (45), {label}: J {out['cost']:.5g} (roll part {out['roll_cost']:.5g}), "
+            f"Y(tf) {out['final_Y_m']:+.3f} m, dY/dt {out['final_vy_ms']:+.3f} m/s, {n_iter} it. ({status})")
+        return out
+
+    runs, arrays = {}, {}
+    s0 = Setting(iterations=s.iterations, beta_max=s.beta_max, manoeuvre=s.manoeuvre.replace(K_phi=0.0),
+                 threads=s.threads)
+    d0 = c.build(s0, df)
+    r = minimize(d0, u_stored, method="l-bfgs-b", max_iter=max_iter, ftol=ftol, window=window)
+    runs["exit_only"] = describe(d0, r, "exit penalty alone (K_phi = 0)")
+    u = u_stored
+    for w in weights:
+        sw = Setting(iterations=s.iterations, beta_max=s.beta_max,
+                     manoeuvre=s.manoeuvre.replace(exit_weight=float(w)), threads=s.threads)
+        d = c.build(sw, df)
+        r = minimize(d, u, method="l-bfgs-b", max_iter=max_iter, ftol=ftol, window=window)
+        runs[f"weight_{w:g}"] = describe(d, r, f"exit weight {w:g}")
+        u = r.u
+    ri = minimize(d, u, method="ilqr", max_iter=ilqr_iter)
+    runs["ilqr"] = describe(d, ri, f"then iLQR ({ilqr_iter} iterations)")
+    arrays["exit/u"] = np.asarray(ri.u if ri.cost <= r.cost else r.u)
+    stored = describe(free, None, "stored optimum (no (45))", free.trajectory(u_stored).x, u_stored,
+                      free.cost(u_stored), 0, "stored")
+    return ({"setting": {"case": "fig7", "weights": list(weights), "max_iter": max_iter,
+                         "ilqr_iter": ilqr_iter, "ftol": ftol, "window": window,
+                         "start": "stored fig7 optimum"},
+             "stored": stored, "runs": runs}, arrays)
+
+
 def run(out="results", parts=PARTS, mu=0.4, log=print):
     """Run the ``parts`` and commit ``claims.json`` / ``claims.npz`` to the store ``out``
     (parts not run keep their stored entries)."""
@@ -317,7 +382,8 @@ def run(out="results", parts=PARTS, mu=0.4, log=print):
             "mu": lambda: mu_study(s, recs, mu, st_set["iterations"], conv["max_iter"],
                                    conv["ftol"], conv["window"], log=log),
             "model": lambda: model_benchmark(s, recs, log=log),
-            "cg": lambda: cg_study(s, recs, st_set["iterations"], log=log)}
+            "cg": lambda: cg_study(s, recs, st_set["iterations"], log=log),
+            "exit": lambda: exit_study(s, recs, ftol=conv["ftol"], window=conv["window"], log=log)}
     for part in parts:
         done = ck.get(part)
         if done is None:
@@ -330,7 +396,7 @@ def run(out="results", parts=PARTS, mu=0.4, log=print):
             arr, meta = done
             log(f"{part}: finished before, read back")
         data[{"adams": "adams_vehicle", "mu": "lower_mu", "model": "model7_speed",
-              "cg": "cg_formulas"}[part]] = meta
+              "cg": "cg_formulas", "exit": "fig7_exit"}[part]] = meta
         arrays = {k: v for k, v in arrays.items() if not k.startswith(part + "/")}
         arrays.update(arr)
     st.commit({FILE: store.json_bytes(data), ARRAYS: store.npz_bytes(arrays)})

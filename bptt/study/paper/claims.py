@@ -539,7 +539,8 @@ def claim_run_rows(data, results, judges) -> list:
                            "stored runs at μ = 0.6: the same ranking of the four actuators by RMS error, the same "
                            "reductions against the passive car, and the same verdicts of sub-claims 2a–2d",
                         "all three the same", meas, marg, v, vb, measb, "converged runs",
-                        f"after the M Dai–Yuan iterations (against the stored budgeted runs)"))
+                        "after the M Dai–Yuan iterations, against the stored budgeted runs (which replay the "
+                        "budgeted Fig. 1 steering; these the converged one)"))
     else:
         rows.append(untested(1))
 
