@@ -212,6 +212,12 @@ def test_stored_claim_runs_replay(claim_runs):
                       jacobian="analytic")
     J_fine, _, _ = CR.fine_evaluation(fine, u, np.arange(N + 1) * 0.003)
     assert np.isclose(J_fine, a["runs"][key]["fine_cost"], rtol=1e-9)
+    # Fig. 7 with (45): the stored controls of the final run reach the stored exit state
+    e = data["fig7_exit"]
+    rec = CR.exit_record(s, recs, arrays["exit/u"])
+    best = e["runs"][e["best"]]
+    assert abs(rec["Y"][-1] - best["final_Y_m"]) < 1e-9 and abs(rec["vY"][-1] - best["final_vy_ms"]) < 1e-9
+    assert abs(e["stored"]["final_Y_m"] - results["cases"]["fig7"]["final_Y_m"]) < 1e-9
     # claim 11: 10 iterations of Fletcher-Reeves on Fig. 1 retrace the stored history
     d1 = build(s, "driver", 1.0, "tracking", None, None)
     r = minimize(d1, np.zeros((N, d1.n_u)), method="fletcher-reeves", max_iter=10,

@@ -46,9 +46,9 @@ from ..case import CASES, N, TAU, TF, Setting, build, passive, record
 from ..cli import output_dir
 from ..manoeuvres import (control_bounds, control_bounds_jacobian, driver_rhs,
                           tracking_cost, tracking_cost_gradient)
-from .claims import metrics
+from .claims import corridor_metrics, metrics
 
-__all__ = ["PARTS", "fig1_problem", "adams_study", "mu_study", "model_benchmark", "cg_study", "exit_study", "run",
+__all__ = ["PARTS", "fig1_problem", "adams_study", "mu_study", "model_benchmark", "cg_study", "exit_study", "exit_record", "run",
            "tracking_cost7", "tracking_cost7_gradient", "fine_evaluation", "main"]
 
 PARTS = ("adams", "mu", "model", "cg", "exit")
@@ -321,11 +321,13 @@ def exit_study(s: Setting, recs, weights=(10.0, 100.0, 1000.0), max_iter=1000, i
     2. Continuation on the exit weight ``weights`` (L-BFGS-B, each from the previous
        optimum), then ``ilqr_iter`` iLQR iterations from the last.
     Per run: the total J, the roll part (the same controls on the problem without (45)),
-    Y(t_f), dY/dt(t_f) and the peak roll."""
+    Y(t_f), dY/dt(t_f), peak roll and a_y and the corridor use; ``best``: the run (at the last
+    weight) whose controls are stored as ``exit/u``."""
     c = dataclasses.replace(CASES["fig7"], exit=True)
     df = np.ascontiguousarray(recs["fig1"]["delta_f"][:N], float)
     u_stored = np.ascontiguousarray(recs["fig7"]["u"], float)
     free = CASES["fig7"].build(s, df)                 # the stored problem, no (45)
+    man = s.manoeuvre_for(c.actuators)
 
     def describe(disc, r, label, states=None, u=None, cost=None, n_iter=None, status=None):
         if r is not None:
@@ -334,7 +336,10 @@ def exit_study(s: Setting, recs, weights=(10.0, 100.0, 1000.0), max_iter=1000, i
         out = {"cost": float(cost), "roll_cost": float(free.cost(u)),
                "final_Y_m": float(rec["Y"][-1]), "final_vy_ms": float(rec["vY"][-1]),
                "peak_roll_deg": float(np.degrees(np.max(np.abs(rec["phi"])))),
+               "peak_ay_g": float(np.max(np.abs(rec["ay"])) / 9.81),
                "iterations": int(n_iter), "status": status}
+        cm = corridor_metrics(rec, man)
+        out.update({k: cm[k] for k in ("max_corridor_violation_m", "corridor_contacts", "contact_times_s")})
         log(f"Fig. 7 with (45), {label}: J {out['cost']:.5g} (roll part {out['roll_cost']:.5g}), "
             f"Y(tf) {out['final_Y_m']:+.3f} m, dY/dt {out['final_vy_ms']:+.3f} m/s, {n_iter} it. ({status})")
         return out
@@ -355,13 +360,24 @@ def exit_study(s: Setting, recs, weights=(10.0, 100.0, 1000.0), max_iter=1000, i
         u = r.u
     ri = minimize(d, u, method="ilqr", max_iter=ilqr_iter)
     runs["ilqr"] = describe(d, ri, f"then iLQR ({ilqr_iter} iterations)")
-    arrays["exit/u"] = np.asarray(ri.u if ri.cost <= r.cost else r.u)
+    best = "ilqr" if ri.cost <= r.cost else f"weight_{w:g}"     # the same problem (last weight)
+    arrays["exit/u"] = np.asarray(ri.u if best == "ilqr" else r.u)
     stored = describe(free, None, "stored optimum (no (45))", free.trajectory(u_stored).x, u_stored,
                       free.cost(u_stored), 0, "stored")
     return ({"setting": {"case": "fig7", "weights": list(weights), "max_iter": max_iter,
                          "ilqr_iter": ilqr_iter, "ftol": ftol, "window": window,
                          "start": "stored fig7 optimum"},
-             "stored": stored, "runs": runs}, arrays)
+             "stored": stored, "runs": runs, "best": best}, arrays)
+
+
+def exit_record(s: Setting, recs, u):
+    """The record (:func:`bptt.study.case.record`) of the Fig. 7 car driven by the TVD
+    controls ``u`` (e.g. ``claims.npz["exit/u"]``), with the stored Fig. 1 steering."""
+    c = CASES["fig7"]
+    disc = c.build(s, np.ascontiguousarray(recs["fig1"]["delta_f"][:N], float))
+    u = disc.check_u(u)
+    return record(_finite(disc.trajectory(u).x, "exit record"), u, disc.t, disc.problem.params,
+                  c.actuators)
 
 
 def run(out="results", parts=PARTS, mu=0.4, log=print):
