@@ -249,3 +249,17 @@ def test_the_7dof_tracking_cost_is_the_10dof_cost_on_its_states():
               - CR.tracking_cost7(x7 - e[:N_STATES_7], u - e[N_STATES_7:], t, p)) / (2 * h)
         assert abs(fd - g[i]) <= 1e-6 * max(1.0, abs(g[i])), i
     assert g[N_STATES_7:].tolist() == tracking_cost_gradient(x10, u, t, p)[N_STATES:].tolist()
+
+
+def test_claim_runs_cli_refuses_bad_arguments_in_one_line_before_any_work(tmp_path):
+    import subprocess
+    import sys
+    out = tmp_path / "never"
+    for args, word in ((["--parts", "adams,foo"], "foo"), (["--mu", "2"], "--mu"),
+                       (["--out", str(out)], "--out")):
+        argv = [sys.executable, "-m", "bptt.study.paper.claim_runs"] + (
+            args if args[0] == "--out" else ["--out", str(out), *args])
+        r = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=120)
+        err = [line for line in r.stderr.splitlines() if "error" in line]
+        assert r.returncode == 2 and len(err) == 1 and word in err[0], r.stderr
+        assert "Traceback" not in r.stderr and not out.exists()

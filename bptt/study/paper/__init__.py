@@ -6,6 +6,8 @@
 - :mod:`~bptt.study.paper.figures`: Figs. 1-8 from the stored records;
 - :mod:`~bptt.study.paper.best`: the best cost known per case, speed and formulation
   studies (``python -m bptt.study.paper.best``);
+- :mod:`~bptt.study.paper.claim_runs`: the runs behind claims 8–11 and Fig. 7 with the exit
+  conditions (``python -m bptt.study.paper.claim_runs``);
 - :mod:`~bptt.study.paper.bench`: benchmarks on the paper's vehicle problem.
 
 The manoeuvre (eqs. (40)-(45)) is :mod:`bptt.study.manoeuvres`, the case model

@@ -41,6 +41,7 @@ from ...optimize import minimize
 from ...problem import Problem
 from ...vehicle import IX, IY, N_STATES
 from ...vehicle.layout import J_X, J_Y
+from ...vehicle.params import check_mu
 from .. import store
 from ..case import CASES, N, TAU, TF, Setting, build, passive, record
 from ..cli import output_dir
@@ -386,6 +387,7 @@ def run(out="results", parts=PARTS, mu=0.4, log=print):
     bad = [p for p in parts if p not in PARTS]
     if bad or not parts:
         raise ValueError(f"parts must be some of {PARTS}, got {parts!r}")
+    mu = check_mu(mu)
     st = store.open_store(out)
     results, recs = store.load(out)
     st_set = results["setting"]
@@ -430,13 +432,20 @@ def _parts(text):
     return names
 
 
+def _mu(text):
+    try:
+        return check_mu(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bptt.study.paper.claim_runs",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="results")
     ap.add_argument("--parts", type=_parts, default=list(PARTS),
                     help=f"comma-separated, some of {', '.join(PARTS)} (default: all)")
-    ap.add_argument("--mu", type=float, default=0.4, help="friction coefficient of claim 9")
+    ap.add_argument("--mu", type=_mu, default=0.4, help="friction coefficient of claim 9")
     a = ap.parse_args(argv)
     output_dir(ap, a.out)
     try:
