@@ -503,7 +503,7 @@ def claim_run_rows(data, results, judges) -> list:
         rows.append(row(0, f"the Fig. 1 problem optimised (L-BFGS-B from u = 0, the converged runs' stopping "
                            f"test) with k = 1, 2, 3 at τ = {tau_ms:g} ms (stable for k = 3) and k = 1 at 3 ms; "
                            f"each optimum re-simulated with k = {st['fine_order']} on a grid {st['fine_N'] // small}× "
-                           "finer; 'notable': the re-simulated J of k ≥ 2 more than 1 % below k = 1's, or its "
+                           f"finer than {tau_ms:g} ms; 'notable': the re-simulated J of k ≥ 2 more than 1 % below k = 1's, or its "
                            "path more than 0.05 m from k = 1's",
                         "1 %; 0.05 m", meas,
                         f"{100 * (ADAMS_J_REL - fall):+.2f} % of J; {ADAMS_DY_M - dY:+.3f} m", v, vo,
