@@ -156,8 +156,8 @@ CASES = _table(
     # (measured: roll unchanged after 400 iterations)
     Case("fig6", "Fig. 6", "driver", 1.0, "roll", corridor=True,
          description="roll minimisation, driver, mu = 1"),
-    # no exit conditions: with the steering fixed, the TVD has too little authority to
-    # enforce (45), whose penalty then dominated (measured: roll unchanged)
+    # no exit conditions: from u = 0 their penalty dominated (measured: roll unchanged); from
+    # this run's optimum the TVD does meet (45) (bptt.study.paper.claim_runs, part "exit")
     Case("fig7", "Fig. 7", "TVD", 1.0, "roll", "fig1", exit=False, corridor=True, passive=True,
          description="roll minimisation, TVD, mu = 1"),
 )
