@@ -20,7 +20,9 @@ import numpy as np
 from numba import njit, types
 
 from . import _boxqp
-from ._signatures import FINAL_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC, VECTOR_FN, float64, int64
+from ._kernels import failed_at, slope_at
+from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC, VECTOR_FN,
+                          float64, int64)
 
 _EPS = np.finfo(np.float64).eps
 _H_JAC = np.sqrt(_EPS)          # first differences (penalty Jacobians)
@@ -137,6 +139,48 @@ def _add_hessian(vals, ha, nv, scale, H):
             s += 1
 
 
+#: how :func:`stage_hessians` gets the second derivatives of ``F0``
+HESS_DIFF2, HESS_GRAD_DIFF, HESS_EXACT = 0, 1, 2
+
+
+@njit
+def _add_gradient_hessian(dF0, z, n, t, p, g0, scale, H):
+    """``H += scale sym(forward differences of the gradient dF0)``: ``1 + nv`` gradient
+    calls instead of the ``O(nv^2)`` cost calls of second differences, error
+    ``O(sqrt(eps))`` relative as the Jacobians of eq. (36)."""
+    nv = z.size
+    xc, uc = np.empty(n), np.empty(nv - n)
+    g = _call(dF0, z, n, t, p, xc, uc)
+    if g.size != nv:
+        raise ValueError("running_cost_gradient returned an array of the wrong length")
+    g0[:] = g
+    for j in range(nv):
+        v = z[j]
+        z[j] = v + _H_JAC * max(1.0, abs(v))
+        hh = z[j] - v
+        g = _call(dF0, z, n, t, p, xc, uc)
+        z[j] = v
+        if g.size != nv:
+            raise ValueError("running_cost_gradient returned an array of the wrong length")
+        w = 0.5 * scale / hh
+        for r in range(nv):
+            d = w * (g[r] - g0[r])
+            H[r, j] += d
+            H[j, r] += d
+
+
+@njit
+def _add_exact_hessian(d2F0, z, n, t, p, scale, H):
+    """``H += scale sym(d2F0(x, u, t))``, the user's Hessian (shape-checked)."""
+    nv = z.size
+    Hu = _call(d2F0, z, n, t, p, np.empty(n), np.empty(nv - n))
+    if Hu.shape[0] != nv or Hu.shape[1] != nv:
+        raise ValueError("running_cost_hessian returned an array of the wrong shape")
+    for r in range(nv):
+        for c in range(nv):
+            H[r, c] += 0.5 * scale * (Hu[r, c] + Hu[c, r])
+
+
 @njit(inline="always")
 def _owned(c, out):
     """Copy a constraint's values into the kernel's own ``out`` (length-checked)."""
@@ -213,13 +257,16 @@ def _stencil_arrays(nv):
             np.empty(S))
 
 
-@njit(int64(SCALAR_FN, VECTOR_FN, VECTOR_FN, RVEC, RVEC, RVEC, int64, float64, MAT, MAT, _T3,
-            _T3, _T3, MAT, _T3), cache=True)
-def stage_hessians(F0, g, h, wg, wh, p_in, has_F0, tau, Xs, U, XJ, UJ, HZ, G0, GZ):
+@njit(int64(SCALAR_FN, VECTOR_FN, VECTOR_FN, VECTOR_FN, JACOBIAN_FN, int64, RVEC, RVEC, RVEC,
+            int64, float64, MAT, MAT, _T3, _T3, _T3, MAT, _T3), cache=True)
+def stage_hessians(F0, g, h, dF0, d2F0, hmode, wg, wh, p_in, has_F0, tau, Xs, U, XJ, UJ, HZ,
+                   G0, GZ):
     """Hessians ``HZ[i]`` (nv x nv) of the stage costs ``tau F`` along a trajectory (``k = 1``).
 
     ``tau (F0_zz + 2 K_h h_z^T h_z + 2 K_g g_z^T g_z [g >= 0])``: the plain
-    running cost by differences, the penalties of eq. (8) by their
+    running cost by ``hmode``: the user's ``d2F0`` (:data:`HESS_EXACT`), forward
+    differences of the user's gradient ``dF0`` (:data:`HESS_GRAD_DIFF`) or second
+    differences of ``F0`` (:data:`HESS_DIFF2`); the penalties of eq. (8) by their
     Gauss–Newton terms. The inequalities and their Jacobians go to ``G0[i]``
     (n_g) and ``GZ[i]`` (n_g x nv) for the active-set prediction of
     :func:`riccati`. Returns -1, or the first step at which these or the basic
@@ -236,6 +283,7 @@ def stage_hessians(F0, g, h, wg, wh, p_in, has_F0, tau, Xs, U, XJ, UJ, HZ, G0, G
     Jh = np.empty((wh.size, nv))
     ch = np.empty(wh.size)      # constraint values, owned: a result may alias the scratch
     cg = np.empty(wg.size)
+    g0 = np.empty(nv)
     for i in range(N):
         t = i * tau
         xw[:] = Xs[i]
@@ -243,9 +291,14 @@ def stage_hessians(F0, g, h, wg, wh, p_in, has_F0, tau, Xs, U, XJ, UJ, HZ, G0, G
         Hi = HZ[i]
         Hi[:, :] = 0.0
         if has_F0:
-            _stencil(z, _H_HESS, ia, ib, ha, hb)
-            _values_F0(F0, z, n, t, p, ia, ib, ha, hb, vals)
-            _add_hessian(vals, ha, nv, tau, Hi)
+            if hmode == HESS_EXACT:
+                _add_exact_hessian(d2F0, z, n, t, p, tau, Hi)
+            elif hmode == HESS_GRAD_DIFF:
+                _add_gradient_hessian(dF0, z, n, t, p, g0, tau, Hi)
+            else:
+                _stencil(z, _H_HESS, ia, ib, ha, hb)
+                _values_F0(F0, z, n, t, p, ia, ib, ha, hb, vals)
+                _add_hessian(vals, ha, nv, tau, Hi)
         if wh.size:
             _owned(_call(h, z, n, t, p, xc, uc), ch)
             _jacobian_vec(h, z, n, t, p, ch, Jh)
@@ -642,6 +695,62 @@ def rollout(phi, p_in, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw, LO, HI):
         for r in range(n):
             Xw[i + 1, r] = Xw[i, r] + tau * d[r]
         if not (_finite(Unew[i]) and _finite(Xw[i + 1])):
+            return i
+    return -1
+
+
+@njit(int64(VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN, RVEC, RVEC, RVEC, VEC, float64, VEC,
+            VEC, float64, MAT, MAT, MAT, _T3, MAT, MAT, MAT, MAT, VEC, MAT, VEC), cache=True)
+def rollout_trajectory(phi, F0, g, h, p_in, wg, wh, x0, tau, a, q, alpha, Ubar, Xbar, KFF, KFB,
+                       LO, HI, Unew, Xs, C, Fs, Fc):
+    """The closed-loop pass of :func:`rollout` that is also the forward pass of the new
+    controls: states ``Xs``, cost state ``C`` (eq. (11)) and slopes ``Fs, Fc`` (eq. (16))
+    computed as ``_kernels.forward`` computes them for ``k = 1`` (the same slope routine
+    and order of operations, so bitwise its trajectory of ``Unew``), with Adams
+    coefficient ``a`` (length 1) and cost weights ``q`` (length N, or empty).
+
+    The line search's accepted rollout is then the next linearisation's trajectory: no
+    second forward pass. Returns -1, the first step with a non-finite slope or state, or
+    ``failed_at(i)`` if a callable raised at step ``i`` (the caller replays that step
+    for the message naming the callable).
+    """
+    bounded = LO.shape[0] > 0
+    N, m = Ubar.shape
+    n = x0.size
+    p0 = np.empty(0)
+    p = p_in.copy()
+    xc, uc = np.empty(n), np.empty(m)
+    quad = q.size > 0
+    Xs[0] = x0
+    C[0] = 0.0
+    for i in range(N):
+        for j in range(m):
+            acc = Ubar[i, j] + alpha * KFF[i, j]
+            for r in range(n):
+                acc += KFB[i, j, r] * (Xs[i, r] - Xbar[i, r])
+            if bounded:
+                acc = min(max(acc, LO[i, j]), HI[i, j])
+            Unew[i, j] = acc
+        if not _finite(Unew[i]):
+            return i
+        try:
+            Fc[i] = slope_at(phi, F0, g, h, p, wg, wh, 0, xc, uc, p0, Xs[i], Unew[i], i * tau,
+                             Fs[i])
+        except Exception:  # any exception: the caller replays step i
+            return failed_at(i)
+        if not (_finite(Fs[i]) and np.isfinite(Fc[i])):
+            return i
+        for r in range(n):
+            acc = 0.0
+            acc += a[0] * Fs[i, r]
+            Xs[i + 1, r] = Xs[i, r] + tau * acc
+        if quad:
+            C[i + 1] = C[i] + tau * q[i] * Fc[i]
+        else:
+            acc = 0.0
+            acc += a[0] * Fc[i]
+            C[i + 1] = C[i] + tau * acc
+        if not (_finite(Xs[i + 1]) and np.isfinite(C[i + 1])):
             return i
     return -1
 

@@ -207,6 +207,11 @@ def _slope_at(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, out):
     return _slope(phi, F0, g, h, p, wg, wh, chk, xc, uc, p0, x, u, t, out)
 
 
+#: the slope of eq. (13) at one point, for kernels of other modules (the second-order
+#: sweep's line search computes its forward pass with it)
+slope_at = _slope_at
+
+
 @njit(inline="always")
 def _terminal(Phi0, b, p, wb, chk, xc, uc, p0, x):
     """Penalised terminal cost Phi of eq. (9)."""

@@ -102,21 +102,41 @@ def _lq_unpack(p):
 
 
 @njit(cache=True)
+def _quadratic_form(M, v):
+    # v^T M v by loops: for the small sizes here a BLAS call costs more than the arithmetic
+    acc = 0.0
+    for r in range(v.size):
+        s = 0.0
+        for c in range(v.size):
+            s += M[r, c] * v[c]
+        acc += v[r] * s
+    return acc
+
+
+@njit(cache=True)
 def _lq_dynamics(x, u, t, p):
     A, B, Q, R, S = _lq_unpack(p)
-    return A @ x + B @ u
+    out = np.empty(x.size)
+    for r in range(x.size):
+        acc = 0.0
+        for c in range(x.size):
+            acc += A[r, c] * x[c]
+        for c in range(u.size):
+            acc += B[r, c] * u[c]
+        out[r] = acc
+    return out
 
 
 @njit(cache=True)
 def _lq_running(x, u, t, p):
     A, B, Q, R, S = _lq_unpack(p)
-    return x @ (Q @ x) + u @ (R @ u)
+    return _quadratic_form(Q, x) + _quadratic_form(R, u)
 
 
 @njit(cache=True)
 def _lq_terminal(x, p):
     A, B, Q, R, S = _lq_unpack(p)
-    return x @ (S @ x)
+    return _quadratic_form(S, x)
 
 
 @njit(cache=True)

@@ -81,7 +81,8 @@ import numpy as np
 
 from . import _bounds
 from . import _ilqr_kernels as IK
-from .discrete import Discretization, NonFiniteError
+from . import _kernels as K
+from .discrete import Discretization, NonFiniteError, Trajectory
 from .result import OptimizeResult, Record, make_result, progress_bar
 from .status import Status, zero_gradient_message, zero_gradient_refuted
 from .steps import DIVERGENCE_FACTOR
@@ -193,8 +194,14 @@ class Model:
         self.fns = pr.functions()            # phi, F0, g, h, Phi0, b, jac (named)
         self.w = (pr.inequality_weight, pr.equality_weight, pr.final_weight)
         self.p, self.tau = pr.params, disc.tau
+        self.x0, self.pw, self.wb = pr.x0.copy(), pr.params.copy(), pr.final_weight.copy()
         self.has_F0 = int(pr.running_cost is not None)
         self.has_Phi0 = int(pr.terminal_cost is not None)
+        self.dF0 = pr.derivatives().running_cost_gradient
+        self.d2F0 = pr.hessian()
+        self.hmode = (IK.HESS_EXACT if pr.running_cost_hessian is not None else
+                      IK.HESS_GRAD_DIFF if pr.running_cost_gradient is not None else
+                      IK.HESS_DIFF2)
         self.HZ = np.empty((N, n + m, n + m))
         self.G0, self.GZ = np.zeros((N, pr.n_g)), np.zeros((N, pr.n_g, n + m))
         self.Vxx = np.empty((n, n))
@@ -216,8 +223,9 @@ class Model:
             XJ, UJ = self.disc.jacobians(tr)         # eq. (36), bitwise the adjoint's
         except NonFiniteError:
             return False
-        if IK.stage_hessians(F0, g, h, wg, wh, self.p, self.has_F0, self.tau, tr.x, tr.u, XJ,
-                             UJ, self.HZ, self.G0, self.GZ) >= 0:
+        if IK.stage_hessians(F0, g, h, self.dF0, self.d2F0, self.hmode, wg, wh, self.p,
+                             self.has_F0, self.tau, tr.x, tr.u, XJ, UJ, self.HZ, self.G0,
+                             self.GZ) >= 0:
             return False
         xN = tr.x[-1].copy()
         Vx = self.disc.terminal_gradient(xN)
@@ -246,9 +254,42 @@ class Model:
         return _bounds.projected_gradient(self.G, self.tr.u, self.lo, self.hi)
 
     def rollout(self, alpha, U, X):
+        """Closed-loop states and controls of step ``alpha`` into ``X, U``; False if
+        non-finite (no cost: :meth:`trial` is the line search's pass)."""
         tr = self.tr
         return IK.rollout(self.fns.dynamics, self.p, tr.x[0].copy(), self.tau, float(alpha), tr.u,
                           tr.x, self.KFF, self.KFB, U, X, self.LO, self.HI) < 0
+
+    def trial(self, alpha):
+        """The closed-loop rollout of step ``alpha`` as a :class:`Trajectory` of its controls
+        (bitwise ``disc.trajectory(u)``, computed in the same pass); None if non-finite.
+        A callable that raises is replayed by :meth:`Discretization.trajectory`, whose
+        error names it, the step and the time."""
+        d, tr = self.disc, self.tr
+        phi, F0, g, h = self.fns[:4]
+        N, n, m = d.N, d.n_x, d.n_u
+        U, X = np.empty((N, m)), np.empty((N + 1, n))
+        C, Fs, Fc = np.empty(N + 1), np.zeros((N + 1, n)), np.zeros(N + 1)
+        st = IK.rollout_trajectory(phi, F0, g, h, self.p, self.w[0], self.w[1], self.x0,
+                                   self.tau, d.coefficients, d.cost_weights, float(alpha), tr.u,
+                                   tr.x, self.KFF, self.KFB, self.LO, self.HI, U, X, C, Fs, Fc)
+        if st <= -2:
+            i = -2 - st
+            U[i + 1:] = tr.u[i + 1:]
+            d.trajectory(U)         # raises the replayed error of step i
+            raise RuntimeError(f"the line search's rollout failed at step {i}, but a replay "
+                               "of that step did not")
+        if st >= 0:
+            return None
+        try:
+            J = C[N] + K.terminal(self.fns.terminal_cost, self.fns.final, self.pw, self.wb, 0,
+                                  X[N])
+        except Exception:       # noqa: BLE001 - replayed for the message
+            d.trajectory(U)
+            raise
+        if not np.isfinite(J):
+            return None
+        return Trajectory(u=U, x=X, c=C, f=Fs, fc=Fc, cost=float(J))
 
 
 class _Mu:
@@ -282,7 +323,6 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
     mu = _Mu(o["mu0"], o["mu_min"], o["mu_max"], o["mu_factor"])
     rec = Record(tr.u.ravel(), J, g0, extra=("reg",), reg=mu.mu)
     floor = -DIVERGENCE_FACTOR * max(abs(J), 1.0)
-    U_try, X_try = np.empty_like(u), np.empty_like(tr.x)
     alphas = 0.5 ** np.arange(o["max_halvings"] + 1)
     bar = progress_bar(progress, max_iter, method)
     status, message, it = Status.MAX_ITER, f"reached max_iter = {max_iter}", 0
@@ -347,13 +387,10 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
         accepted = None
         slope = model.slope()
         for alpha in alphas if slope < 0.0 else ():
-            if not model.rollout(alpha, U_try, X_try):
+            tr_new = model.trial(alpha)
+            if tr_new is None:
                 continue
             n_eval += 1
-            try:
-                tr_new = disc.trajectory(U_try.copy())
-            except NonFiniteError:
-                continue
             if tr_new.cost < J and tr_new.cost - J <= o["armijo"] * alpha * slope:
                 accepted = alpha
                 break

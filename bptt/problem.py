@@ -26,7 +26,8 @@ __all__ = ["Problem"]
 #: optional derivative callable -> the callable it differentiates
 DERIVATIVES = {"running_cost_gradient": "running_cost", "inequality_jacobian": "inequality",
                "equality_jacobian": "equality", "running_cost_param_gradient": "running_cost",
-               "terminal_cost_param_gradient": "terminal_cost"}
+               "terminal_cost_param_gradient": "terminal_cost",
+               "running_cost_hessian": "running_cost_gradient"}
 
 #: the seven callables, in the order the kernels take them
 Functions = namedtuple("Functions", ("dynamics", "running_cost", "inequality", "equality",
@@ -132,6 +133,12 @@ class Problem:
         ``dF0 + sum 2 K_h h dh + sum 2 K_g g H+(g) dg``; a piece (F0, the equality
         or the inequality penalty) without its derivative is differentiated by
         central differences. Each needs the function it differentiates.
+    running_cost_hessian : numba function ``(x, u, t, p) -> array (n_x + n_u, n_x + n_u)``, optional
+        Exact second derivatives of ``F0`` in ``z = [x; u]`` (beyond the paper: the
+        quadratic stage model of ``"ilqr"``/``"ddp"``/``"fddp"``). Needs
+        ``running_cost_gradient`` (it differentiates it, and is checked against its
+        central differences). Without it those methods take forward differences of
+        ``running_cost_gradient`` when given, else second differences of ``F0``.
     u_bounds : pair ``(lo, hi)``, optional
         Control bounds ``lo <= u(t) <= hi`` as *bounds* (beyond the paper, which
         writes actuator limits as the inequality penalties of eq. (8)). Each
@@ -192,7 +199,8 @@ class Problem:
                  dynamics_jacobian=None, running_cost_gradient=None, inequality_jacobian=None,
                  equality_jacobian=None, check_derivatives=True, step_check=None,
                  u_bounds=None, dynamics_param_jacobian=None, running_cost_param_gradient=None,
-                 terminal_cost_param_gradient=None, param_derivative_columns=None):
+                 terminal_cost_param_gradient=None, param_derivative_columns=None,
+                 running_cost_hessian=None):
         self.x0 = _as_finite_vector(x0, "x0")
         if self.x0.size == 0:
             raise ValueError("x0 must have at least one state, got an empty array")
@@ -235,6 +243,7 @@ class Problem:
                                                          "running_cost_param_gradient")
         self.terminal_cost_param_gradient = _check_jitted(terminal_cost_param_gradient,
                                                           "terminal_cost_param_gradient")
+        self.running_cost_hessian = _check_jitted(running_cost_hessian, "running_cost_hessian")
         for deriv, base in DERIVATIVES.items():
             if getattr(self, deriv) is not None and getattr(self, base) is None:
                 raise ValueError(f"{deriv} is given but {base} is not: it differentiates "
@@ -312,13 +321,19 @@ class Problem:
                                 pick(self.running_cost_param_gradient, sig.no_constraint),
                                 pick(self.terminal_cost_param_gradient, sig.no_final))
 
+    def hessian(self):
+        """The running cost's Hessian callable for the second-order sweeps, with the
+        package default (never called) when absent."""
+        return sig.no_jacobian if self.running_cost_hessian is None else \
+            self.running_cost_hessian
+
     #: constructor arguments, in order, as stored attributes
     _FIELDS = ("dynamics", "x0", "tf", "n_u", "running_cost", "terminal_cost", "inequality",
                "equality", "final", "inequality_weight", "equality_weight", "final_weight",
                "params", "dynamics_jacobian", "running_cost_gradient", "inequality_jacobian",
                "equality_jacobian", "step_check", "u_bounds", "dynamics_param_jacobian",
                "running_cost_param_gradient", "terminal_cost_param_gradient",
-               "param_derivative_columns")
+               "param_derivative_columns", "running_cost_hessian")
 
     def replace(self, **changes) -> "Problem":
         """A new, fully checked Problem with some constructor arguments changed, e.g.

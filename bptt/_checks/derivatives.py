@@ -10,7 +10,8 @@ from .probe import PROBE_U
 
 #: derivative callable -> the callable it differentiates
 _DERIVATIVE_OF = {"dynamics_jacobian": "dynamics", "running_cost_gradient": "running_cost",
-                  "inequality_jacobian": "inequality", "equality_jacobian": "equality"}
+                  "inequality_jacobian": "inequality", "equality_jacobian": "equality",
+                  "running_cost_hessian": "running_cost_gradient"}
 #: relative tolerance of the comparison with central differences (their error at the
 #: probe points is ~1e-10 relative for smooth functions)
 DERIVATIVE_RTOL = 1e-4

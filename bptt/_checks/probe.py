@@ -33,6 +33,8 @@ SHAPES = {
                                     "(n_c,), n_c = len(param_derivative_columns)"),
     "terminal_cost_param_gradient": (lambda pr, ln: (pr.param_derivative_columns.size,),
                                      "(n_c,), n_c = len(param_derivative_columns)"),
+    "running_cost_hessian": (lambda pr, ln: (pr.n_x + pr.n_u, pr.n_x + pr.n_u),
+                             "(n_x + n_u, n_x + n_u)"),
 }
 #: the controls of the probe: u = 0 at t = 0 (where the outputs must be finite), else 0.1
 PROBE_U = (0.0, 0.1)
@@ -228,8 +230,9 @@ def probe(problem):
     lengths = {"dynamics": pr.n_x}
     for name in ("dynamics", "running_cost", "inequality", "equality", "dynamics_jacobian",
                  "running_cost_gradient", "inequality_jacobian", "equality_jacobian",
-                 "dynamics_param_jacobian", "running_cost_param_gradient", "terminal_cost",
-                 "final", "terminal_cost_param_gradient"):
+                 "running_cost_hessian", "dynamics_param_jacobian",
+                 "running_cost_param_gradient", "terminal_cost", "final",
+                 "terminal_cost_param_gradient"):
         fn = getattr(pr, name)
         if fn is None:
             continue

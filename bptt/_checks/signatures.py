@@ -41,6 +41,8 @@ ROLES = {
                                                    "length n_c"),
     "terminal_cost_param_gradient": (VEC2, sig.VEC, "dPhi0/dp(x, p) -> float64[::1] of "
                                                     "length n_c"),
+    "running_cost_hessian": (VEC4, sig.MAT, "d2F0(x, u, t, p) -> float64[:, ::1] of shape "
+                                            "(n_x + n_u, n_x + n_u)"),
 }
 _ARGS_TEXT = {4: "x, u, p C-contiguous float64 arrays and t a float64",
               2: "x, p C-contiguous float64 arrays"}

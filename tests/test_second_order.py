@@ -1,0 +1,131 @@
+"""The quadratic stage model of iLQR/DDP from exact derivatives, and the line search's
+single forward pass (bptt.ilqr), against independent references: the discrete Riccati
+optimum of the Euler LQ problem, central differences, and Discretization.trajectory."""
+import numpy as np
+import pytest
+from numba import njit
+
+import bptt
+from bptt import examples
+from bptt.ilqr import Model, ddp, ilqr
+from bptt.study.compare.exact import lq_gradient, lq_hessian, with_exact_derivatives
+from conftest import make_lq, make_nonlinear, test_control
+
+
+def _rel(a, b):
+    return abs(a - b) / abs(b)
+
+
+@pytest.mark.parametrize("which, jacobian", [("hessian", "analytic"), ("gradient", "analytic"),
+                                             ("gradient", "forward"), ("none", "forward")])
+def test_lq_one_step_to_the_riccati_optimum(which, jacobian):
+    """Every source of F0's second derivatives gives the exact discrete optimum in one
+    undamped step (the model is the problem); the exact Hessian to round-off."""
+    kw = {"none": {}, "gradient": {"running_cost_gradient": lq_gradient},
+          "hessian": {"running_cost_gradient": lq_gradient,
+                      "running_cost_hessian": lq_hessian}}[which]
+    pr = make_lq().replace(**kw)
+    N = 200
+    d = bptt.discretize(pr, N, order=1, jacobian=jacobian)
+    J_star = examples.lq_discrete_optimum(pr, N)
+    one = ilqr(d, np.zeros((N, 1)), max_iter=1)
+    assert one.history["eta"][1] == 1.0 and one.history["reg"][1] == 0.0
+    assert _rel(one.cost, J_star) <= (1e-13 if which == "hessian" else 1e-10)
+    assert _rel(one.history["cost"][0], J_star) > 1.0
+
+
+def test_chain_exact_derivatives_same_optimum():
+    """The chain with exact Jacobian and Hessians converges to the optimum of the
+    finite-difference run (two independent derivative sources)."""
+    pr = examples.oscillator_chain()
+    N = 300
+    fd = ilqr(bptt.discretize(pr, N, order=1), np.zeros((N, 2)), tol=1e-12)
+    ex = ilqr(bptt.discretize(with_exact_derivatives("chain", pr), N, order=1,
+                              jacobian="analytic"), np.zeros((N, 2)), tol=1e-12)
+    assert fd.status == ex.status == "converged"
+    assert _rel(ex.cost, fd.cost) <= 1e-9
+    assert np.max(np.abs(ex.u - fd.u)) <= 1e-4 * np.max(np.abs(fd.u))
+
+
+@njit(cache=True)
+def lq_hessian_wrong(x, u, t, p):
+    H = lq_hessian(x, u, t, p)
+    H[0, 0] *= 2.0
+    return H
+
+
+@njit(cache=True)
+def _hessian_wrong_shape(x, u, t, p):
+    return np.zeros((2, 2))
+
+
+def test_hessian_checked_when_the_problem_is_built():
+    pr = make_lq()
+    with pytest.raises(ValueError, match=r"running_cost_hessian\[0, 0\].*central differences"):
+        pr.replace(running_cost_gradient=lq_gradient, running_cost_hessian=lq_hessian_wrong)
+    with pytest.raises(ValueError, match="running_cost_hessian is given but "
+                                         "running_cost_gradient is not"):
+        pr.replace(running_cost_hessian=lq_hessian)
+    with pytest.raises(ValueError, match="running_cost_hessian"):
+        pr.replace(running_cost_gradient=lq_gradient, running_cost_hessian=_hessian_wrong_shape)
+
+
+@pytest.mark.parametrize("cost_rule", ["adams", "gregory"])
+def test_line_search_rollout_is_the_forward_pass(cost_rule):
+    """The closed-loop trial of the line search is bitwise disc.trajectory of its controls
+    (penalties, bounds clamped), so it can serve as the next linearisation's trajectory."""
+    N = 60
+    pr = make_nonlinear()
+    for bounds in (None, (-0.4, 0.5)):
+        d = bptt.discretize(pr.replace(u_bounds=bounds) if bounds else pr, N, order=1,
+                            cost_rule=cost_rule)
+        u = np.clip(test_control(N), -0.4, 0.5) if bounds else test_control(N)
+        m = Model(d, False)
+        assert m.linearize(d.trajectory(u)) and m.sweep(1.0)
+        for alpha in (1.0, 0.25):
+            tr = m.trial(alpha)
+            ref = d.trajectory(tr.u.copy())
+            for f in ("u", "x", "c", "f", "fc"):
+                np.testing.assert_array_equal(getattr(tr, f), getattr(ref, f), err_msg=f)
+            assert tr.cost == ref.cost
+            if bounds:
+                assert np.all((tr.u >= -0.4) & (tr.u <= 0.5))
+
+
+@njit(cache=True)
+def _raising_dynamics(x, u, t, p):
+    if u[0] > 2.0:
+        raise ValueError("control beyond 2")
+    out = np.empty(1)
+    out[0] = u[0] - x[0]
+    return out
+
+
+@njit(cache=True)
+def _raising_cost(x, u, t, p):
+    return x[0] * x[0] + u[0] * u[0]
+
+
+def test_user_exception_in_the_line_search_is_named():
+    pr = bptt.Problem(_raising_dynamics, [1.0], 1.0, 1, running_cost=_raising_cost)
+    d = bptt.discretize(pr, 20, order=1)
+    m = Model(d, False)
+    assert m.linearize(d.trajectory(np.zeros((20, 1)))) and m.sweep(0.0)
+    m.KFF[:] = 0.0
+    m.KFF[7:] = 5.0          # the step pushes u past 2 from step 7 on
+    m.KFB[:] = 0.0
+    with pytest.raises(Exception, match=r"dynamics.*step 7"):
+        m.trial(1.0)
+
+
+@pytest.mark.parametrize("solver", [ilqr, ddp])
+def test_exact_hessian_same_iterates_as_differences_on_nonlinear(solver):
+    """On a nonlinear problem with penalties, the gradient-difference Hessian gives the
+    same converged cost as second differences of F0."""
+    from test_gradient import NL_DERIVATIVES
+    N = 40
+    a = solver(bptt.discretize(make_nonlinear(), N, order=1), test_control(N), tol=1e-12)
+    b = solver(bptt.discretize(make_nonlinear(**NL_DERIVATIVES), N, order=1,
+                               jacobian="analytic"), test_control(N), tol=1e-12)
+    assert a.status == b.status == "converged"
+    assert _rel(a.cost, b.cost) <= 1e-8
