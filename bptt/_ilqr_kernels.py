@@ -504,10 +504,24 @@ def _predicted_active(g0, gz, wg, tau, k, unbounded, n, Qx, Qu, Qxx, Qux, Quu):
     return added
 
 
+@njit
+def _gap_correction(Vx, Vxx, gap, dV):
+    """``V_x += V_xx gap``; ``dV[2] += V_x . gap`` (corrected), ``dV[3] += gap^T V_xx gap``."""
+    n = Vx.size
+    for r in range(n):
+        acc = 0.0
+        for c in range(n):
+            acc += Vxx[r, c] * gap[c]
+        Vx[r] += acc
+        dV[3] += gap[r] * acc
+    for r in range(n):
+        dV[2] += Vx[r] * gap[r]
+
+
 @njit(int64(VECTOR_FN, int64, RVEC, float64, float64, MAT, MAT, _T3, _T3, _T3, RVEC, MAT, _T3,
-            VEC, MAT, MAT, _T3, VEC, MAT, MAT), cache=True)
+            VEC, MAT, MAT, _T3, VEC, MAT, MAT, MAT, _T3), cache=True)
 def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, VxxN, KFF, KFB,
-            dV, LO, HI):
+            dV, LO, HI, GAP, VXX):
     """Backward Riccati sweep of iLQR / DDP for the Euler map ``x+ = x + tau phi``.
 
     With ``A = I + tau X(i)``, ``B = tau U(i)`` (eq. (36)) and the stage cost
@@ -531,6 +545,13 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
     box QP per step (:func:`_solve_box_step`, warm-started from ``KFF[i]`` on
     entry, the previous sweep's feed-forward) with feedback on the free controls
     only; ``V`` is updated by the same formulas with that ``k, K``.
+
+    Gaps ``GAP[i] = x(i-1) + tau phi(x(i-1), u(i-1)) - x(i)`` between shooting nodes
+    (N+1 rows, row 0 zero; 0 rows: a rollout, no gaps) make it the backward pass of
+    feasibility-driven DDP (Mastalli et al. 2020): the value function's gradient at a
+    node is taken at the end of the incoming defect, ``V_x(i) += V_xx(i) GAP[i]``, and
+    ``dV[2] = sum V_x(i) . GAP[i]``, ``dV[3] = sum GAP[i]^T V_xx(i) GAP[i]`` with
+    ``V_xx(i)`` kept in ``VXX`` for the line search's model (else ``dV[2:] = 0``).
     """
     N, m = U.shape
     n = Xs.shape[1]
@@ -564,8 +585,11 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
         ia, ib, ha, hb, vals = _stencil_arrays(nv)
     else:
         ia, ib, ha, hb, vals = _stencil_arrays(0)
-    dV[0] = 0.0
-    dV[1] = 0.0
+    dV[:] = 0.0
+    gaps = GAP.shape[0] > 0
+    if gaps:
+        _gap_correction(Vx, Vxx, GAP[N], dV)
+        VXX[N] = Vxx
     for i in range(N - 1, -1, -1):
         H[:, :] = HZ[i]
         if second_order:
@@ -658,9 +682,13 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
                 Vxx[c, a] = v
         KFF[i] = k
         KFB[i] = Kg
+        if gaps:
+            _gap_correction(Vx, Vxx, GAP[i], dV)
+            VXX[i] = Vxx
         if not (_finite(Vx) and _finite(Vxx)):
             return i
     return -1
+
 
 
 @njit(int64(VECTOR_FN, RVEC, VEC, float64, float64, MAT, MAT, MAT, _T3, MAT, MAT, MAT, MAT),
@@ -700,9 +728,9 @@ def rollout(phi, p_in, x0, tau, alpha, Ubar, Xbar, KFF, KFB, Unew, Xw, LO, HI):
 
 
 @njit(int64(VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN, RVEC, RVEC, RVEC, VEC, float64, VEC,
-            VEC, float64, MAT, MAT, MAT, _T3, MAT, MAT, MAT, MAT, VEC, MAT, VEC), cache=True)
+            VEC, float64, MAT, MAT, MAT, _T3, MAT, MAT, MAT, MAT, MAT, VEC, MAT, VEC), cache=True)
 def rollout_trajectory(phi, F0, g, h, p_in, wg, wh, x0, tau, a, q, alpha, Ubar, Xbar, KFF, KFB,
-                       LO, HI, Unew, Xs, C, Fs, Fc):
+                       LO, HI, GAP, Unew, Xs, C, Fs, Fc):
     """The closed-loop pass of :func:`rollout` that is also the forward pass of the new
     controls: states ``Xs``, cost state ``C`` (eq. (11)) and slopes ``Fs, Fc`` (eq. (16))
     computed as ``_kernels.forward`` computes them for ``k = 1`` (the same slope routine
@@ -710,7 +738,10 @@ def rollout_trajectory(phi, F0, g, h, p_in, wg, wh, x0, tau, a, q, alpha, Ubar, 
     coefficient ``a`` (length 1) and cost weights ``q`` (length N, or empty).
 
     The line search's accepted rollout is then the next linearisation's trajectory: no
-    second forward pass. Returns -1, the first step with a non-finite slope or state, or
+    second forward pass. With gaps ``GAP`` (N+1 rows; 0 rows: none) between the shooting
+    nodes ``Xbar``, the nodes of step ``alpha`` keep the part ``1 - alpha`` of each gap,
+    ``x(i+1) = x(i) + tau phi - (1 - alpha) GAP[i+1]`` (the feasibility-driven forward
+    pass of Mastalli et al. 2020; ``alpha = 1`` closes every gap). Returns -1, the first step with a non-finite slope or state, or
     ``failed_at(i)`` if a callable raised at step ``i`` (the caller replays that step
     for the message naming the callable).
     """
@@ -744,6 +775,9 @@ def rollout_trajectory(phi, F0, g, h, p_in, wg, wh, x0, tau, a, q, alpha, Ubar, 
             acc = 0.0
             acc += a[0] * Fs[i, r]
             Xs[i + 1, r] = Xs[i, r] + tau * acc
+        if GAP.shape[0] > 0 and alpha != 1.0:
+            for r in range(n):
+                Xs[i + 1, r] -= (1.0 - alpha) * GAP[i + 1, r]
         if quad:
             C[i + 1] = C[i] + tau * q[i] * Fc[i]
         else:
@@ -751,6 +785,44 @@ def rollout_trajectory(phi, F0, g, h, p_in, wg, wh, x0, tau, a, q, alpha, Ubar, 
             acc += a[0] * Fc[i]
             C[i + 1] = C[i] + tau * acc
         if not (_finite(Xs[i + 1]) and np.isfinite(C[i + 1])):
+            return i
+    return -1
+
+
+@njit(int64(VECTOR_FN, SCALAR_FN, VECTOR_FN, VECTOR_FN, RVEC, RVEC, RVEC, float64, VEC, VEC,
+            MAT, MAT, VEC, MAT, VEC, MAT), cache=True)
+def shooting_nodes(phi, F0, g, h, p_in, wg, wh, tau, a, q, Xs, U, C, Fs, Fc, GAP):
+    """Slopes ``Fs, Fc`` (eq. (16)) at given shooting nodes ``Xs`` (N+1 rows) with controls
+    ``U``, the running cost ``C`` of eq. (11) summed over the nodes as the forward pass
+    sums it, and the gaps ``GAP[i+1] = x(i) + tau phi(x(i), u(i)) - x(i+1)`` (``GAP[0] = 0``).
+    Returns -1, the first non-finite step, or ``failed_at(i)`` if a callable raised."""
+    N, m = U.shape
+    n = Xs.shape[1]
+    p0 = np.empty(0)
+    p = p_in.copy()
+    xc, uc = np.empty(n), np.empty(m)
+    quad = q.size > 0
+    C[0] = 0.0
+    GAP[0] = 0.0
+    for i in range(N):
+        try:
+            Fc[i] = slope_at(phi, F0, g, h, p, wg, wh, 0, xc, uc, p0, Xs[i], U[i], i * tau,
+                             Fs[i])
+        except Exception:  # any exception: the caller replays step i
+            return failed_at(i)
+        if not (_finite(Fs[i]) and np.isfinite(Fc[i])):
+            return i
+        for r in range(n):
+            acc = 0.0
+            acc += a[0] * Fs[i, r]
+            GAP[i + 1, r] = (Xs[i, r] + tau * acc) - Xs[i + 1, r]
+        if quad:
+            C[i + 1] = C[i] + tau * q[i] * Fc[i]
+        else:
+            acc = 0.0
+            acc += a[0] * Fc[i]
+            C[i + 1] = C[i] + tau * acc
+        if not (_finite(GAP[i + 1]) and np.isfinite(C[i + 1])):
             return i
     return -1
 

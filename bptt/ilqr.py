@@ -79,7 +79,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _bounds
+from . import _bounds, _checks
 from . import _ilqr_kernels as IK
 from . import _kernels as K
 from .discrete import Discretization, NonFiniteError, Trajectory
@@ -87,7 +87,7 @@ from .result import OptimizeResult, Record, make_result, progress_bar
 from .status import Status, zero_gradient_message, zero_gradient_refuted
 from .steps import DIVERGENCE_FACTOR
 
-__all__ = ["ilqr", "ddp", "Model"]
+__all__ = ["ilqr", "ddp", "fddp", "Model"]
 
 
 def ilqr(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callback=None,
@@ -148,7 +148,7 @@ _DEFAULTS = {"gtol": 0.0, "mu0": 0.0, "mu_min": 1e-6, "mu_max": 1e12, "mu_factor
              "armijo": 1e-4, "max_halvings": 12}
 
 
-def _options(disc, max_iter, tol, options):
+def _options(disc, max_iter, tol, options, defaults=None, label="'ilqr'/'ddp'"):
     if not isinstance(disc, Discretization):
         raise TypeError(f"disc must be a bptt.Discretization, got {type(disc).__name__}")
     if disc.order != 1:
@@ -160,12 +160,15 @@ def _options(disc, max_iter, tol, options):
         raise ValueError(f"max_iter must be a non-negative integer, got {max_iter!r}")
     if not (np.isfinite(tol) and tol >= 0):
         raise ValueError(f"tol must be a finite float >= 0, got {tol!r}")
-    unknown = sorted(set(options) - set(_DEFAULTS))
+    defaults = _DEFAULTS if defaults is None else defaults
+    unknown = sorted(set(options) - set(defaults))
     if unknown:
-        raise TypeError(f"option {unknown[0]!r} is not used by method 'ilqr'/'ddp' (its "
-                        f"options: max_iter, tol, callback, progress, {', '.join(_DEFAULTS)})")
-    o = dict(_DEFAULTS, **options)
+        raise TypeError(f"option {unknown[0]!r} is not used by method {label} (its "
+                        f"options: max_iter, tol, callback, progress, {', '.join(defaults)})")
+    o = dict(defaults, **options)
     for name in ("gtol", "mu0", "mu_min", "mu_max", "armijo"):
+        if name not in o:
+            continue
         v = o[name]
         if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
                 or not (np.isfinite(v) and v >= 0):
@@ -175,7 +178,7 @@ def _options(disc, max_iter, tol, options):
                          f"mu_max={o['mu_max']!r}")
     if not (np.isfinite(o["mu_factor"]) and o["mu_factor"] > 1):
         raise ValueError(f"mu_factor must be a finite float > 1, got {o['mu_factor']!r}")
-    if not o["armijo"] < 1:
+    if not o.get("armijo", 0.0) < 1:
         raise ValueError(f"armijo must be in [0, 1), got {o['armijo']!r}")
     mh = o["max_halvings"]
     if isinstance(mh, bool) or not isinstance(mh, (int, np.integer)) or mh < 0:
@@ -212,7 +215,10 @@ class Model:
         # writable copies for the kernels (0 rows: unbounded)
         self.LO = np.array(self.lo) if self.bounded else np.empty((0, m))
         self.HI = np.array(self.hi) if self.bounded else np.empty((0, m))
-        self.dV = np.empty(2)
+        self.dV = np.empty(4)
+        # gaps between shooting nodes (FDDP) and the V_xx of every node; 0 rows: a rollout
+        self.NOGAP, self.GAP = np.empty((0, n)), np.empty((0, n))
+        self.VXX = np.empty((0, n, n))
         self.G = np.empty((N, m))
 
     def linearize(self, tr):
@@ -241,8 +247,42 @@ class Model:
         tr = self.tr
         st = IK.riccati(self.fns.dynamics, self.second_order, self.p, self.tau, float(mu), tr.x,
                         tr.u, self.XJ, self.UJ, self.HZ, self.w[0], self.G0, self.GZ, self.Vx,
-                        self.Vxx, self.KFF, self.KFB, self.dV, self.LO, self.HI)
+                        self.Vxx, self.KFF, self.KFB, self.dV, self.LO, self.HI, self.GAP,
+                        self.VXX)
         return st < 0
+
+    def set_gaps(self, GAP):
+        """Gaps ``(N+1, n)`` between the shooting nodes of the current trajectory, or None
+        (a rollout): used by :meth:`sweep` and :meth:`trial` (FDDP)."""
+        if GAP is None:
+            self.GAP, self.VXX = self.NOGAP, np.empty((0,) + self.Vxx.shape)
+        else:
+            self.GAP = GAP
+            if self.VXX.shape[0] != GAP.shape[0]:
+                self.VXX = np.empty((GAP.shape[0],) + self.Vxx.shape)
+
+    def nodes(self, X, U):
+        """The :class:`Trajectory` of shooting nodes ``X`` (N+1, n) with controls ``U``: slopes
+        and running cost at the nodes, ``cost`` the multiple-shooting cost
+        ``sum tau F(x(i), u(i)) + Phi(x(N))``; and the gaps (N+1, n). None if non-finite."""
+        d = self.disc
+        phi, F0, g, h = self.fns[:4]
+        N, n = d.N, d.n_x
+        C, Fs, Fc = np.empty(N + 1), np.zeros((N + 1, n)), np.zeros(N + 1)
+        GAP = np.empty((N + 1, n))
+        st = IK.shooting_nodes(phi, F0, g, h, self.p, self.w[0], self.w[1], self.tau,
+                               d.coefficients, d.cost_weights, X, U, C, Fs, Fc, GAP)
+        if st <= -2:
+            i = -2 - st
+            raise _checks.point_failure(d, "fddp nodes", X[i], U[i], float(d.t[i]),
+                                        RuntimeError("shooting nodes"), differentiate=False)
+        if st >= 0:
+            return None
+        J = C[N] + K.terminal(self.fns.terminal_cost, self.fns.final, self.pw, self.wb, 0,
+                              X[N].copy())
+        if not np.isfinite(J):
+            return None
+        return Trajectory(u=U, x=X, c=C, f=Fs, fc=Fc, cost=float(J)), GAP
 
     def slope(self):
         """dJ/dalpha of the closed-loop step at alpha = 0 (Armijo's reference)."""
@@ -272,9 +312,13 @@ class Model:
         C, Fs, Fc = np.empty(N + 1), np.zeros((N + 1, n)), np.zeros(N + 1)
         st = IK.rollout_trajectory(phi, F0, g, h, self.p, self.w[0], self.w[1], self.x0,
                                    self.tau, d.coefficients, d.cost_weights, float(alpha), tr.u,
-                                   tr.x, self.KFF, self.KFB, self.LO, self.HI, U, X, C, Fs, Fc)
+                                   tr.x, self.KFF, self.KFB, self.LO, self.HI, self.GAP, U, X,
+                                   C, Fs, Fc)
         if st <= -2:
             i = -2 - st
+            if self.GAP.shape[0]:   # nodes with gaps: replay the one point
+                raise _checks.point_failure(d, "fddp line search", X[i], U[i], float(d.t[i]),
+                                            RuntimeError("rollout"), differentiate=False)
             U[i + 1:] = tr.u[i + 1:]
             d.trajectory(U)         # raises the replayed error of step i
             raise RuntimeError(f"the line search's rollout failed at step {i}, but a replay "
@@ -442,3 +486,236 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
                 status, message = stop
     bar.close()
     return make_result(disc, rec, status, message, it, n_eval, method)
+
+
+# ---------------------------------------------------------------- feasibility-driven DDP
+#: FDDP's options: iLQR's, and while gaps remain Crocoddyl's acceptance ratios (Mastalli et
+#: al. 2020) in place of Armijo's test: a step that lowers the model's cost must give
+#: ``accept`` of the predicted decrease, one that raises it (closing gaps) at most
+#: ``accept_increase`` times the predicted increase
+FDDP_DEFAULTS = dict(_DEFAULTS)
+FDDP_DEFAULTS.update(accept=0.1, accept_increase=2.0, second_order=False)
+
+
+def fddp(disc: Discretization, u0, x_guess=None, max_iter: int = 100, tol: float = 1e-10,
+         callback=None, progress: bool = False, **options) -> OptimizeResult:
+    """Feasibility-driven DDP (Mastalli et al. 2020; beyond the paper): multiple shooting
+    on the Euler map of eq. (15), ``k = 1``, started from a guess of the *states*.
+
+    The iterate is a pair of shooting nodes ``x(0..N)`` and controls ``u(0..N-1)`` with
+    gaps ``d(i+1) = x(i) + tau phi(x(i), u(i), t_i) - x(i+1)``. The backward sweep of
+    :func:`ilqr` takes each node's value gradient at the end of its incoming gap
+    (``V_x += V_xx d``); the forward pass
+    ``u = ubar + alpha k + K (x - xbar)``, ``x(i+1) = x(i) + tau phi - (1 - alpha) d(i+1)``
+    shrinks every gap by the factor ``1 - alpha``, so a full step (``alpha = 1``) makes
+    the iterate feasible, a rollout of its controls, and from then on it is iLQR with
+    FDDP's acceptance test. The cost of an infeasible iterate is the multiple-shooting
+    cost ``sum_i tau F(x(i), u(i), t_i) + Phi(x(N))`` at the nodes.
+
+    Parameters
+    ----------
+    x_guess : array (N+1, n_x), optional
+        Initial shooting nodes (row 0 is replaced by ``x0``). None: the rollout of ``u0``
+        (then this is iLQR with FDDP's line search).
+    u0, max_iter, tol, callback, progress
+        As :func:`ilqr`; box bounds ``Problem(u_bounds=...)`` are honoured as there (box
+        QP per step, clamped forward pass). The callback's ``J`` is the iterate's cost
+        (multiple-shooting while gaps remain), its ``grad_norm`` NaN while gaps remain.
+    **options
+        ``accept`` (0.1), ``accept_increase`` (2), ``second_order`` (False: the
+        Gauss–Newton sweep of :func:`ilqr`, as Crocoddyl's FDDP; True: that of
+        :func:`ddp`, with the dynamics' second derivatives weighted by the gap-corrected
+        ``V_x``) and iLQR's ``gtol``, ``mu0``, ``mu_min``, ``mu_max``, ``mu_factor``,
+        ``max_halvings``.
+
+    Returns
+    -------
+    OptimizeResult
+        ``method="fddp"``. ``u`` the last iterate's controls, ``states`` and ``cost``
+        those of their rollout (``disc.simulate``/``disc.cost``: the true cost, also when
+        gaps remain, which the message then says, with ``status`` no better than
+        ``max_iter``/``no_progress``). ``history`` as :func:`ilqr`'s, plus ``gap`` (the
+        largest absolute gap of each iterate; ``cost`` the iterate's cost as above).
+        Converged only when feasible, by the tests of :func:`ilqr`.
+    """
+    o = _options(disc, max_iter, tol, options, FDDP_DEFAULTS, "'fddp'")
+    for name in ("accept", "accept_increase"):
+        v = o[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                or not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite float > 0, got {v!r}")
+    if not o["accept"] < 1:
+        raise ValueError(f"accept must be in (0, 1), got {o['accept']!r}")
+    if not isinstance(o["second_order"], (bool, np.bool_)):
+        raise ValueError(f"second_order must be True or False, got {o['second_order']!r}")
+    u = _bounds.project(disc.check_u(u0), disc.u_lower, disc.u_upper).copy()
+    model = Model(disc, bool(o["second_order"]))
+    if x_guess is None:
+        try:
+            tr = disc.trajectory(u)
+        except NonFiniteError as exc:
+            raise NonFiniteError(f"u0 gives a non-finite cost: {exc}") from exc
+        GAP = None
+    else:
+        X = np.asarray(x_guess, dtype=np.float64) if not isinstance(x_guess, bool) else None
+        if X is None or X.shape != (disc.N + 1, disc.n_x):
+            raise ValueError(f"x_guess must be an array of shape (N+1, n_x) = "
+                             f"({disc.N + 1}, {disc.n_x}) of shooting nodes, got "
+                             f"{getattr(X, 'shape', type(x_guess).__name__)}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("x_guess must be finite, got NaN or inf entries")
+        X = np.array(X, order="C")
+        X[0] = disc.problem.x0
+        got = model.nodes(X, u)
+        if got is None:
+            raise NonFiniteError("x_guess with u0 gives a non-finite slope or cost at a node")
+        tr, GAP = got
+        if not np.any(GAP != 0.0):
+            GAP = None
+    model.set_gaps(GAP)
+    if not model.linearize(tr):
+        raise NonFiniteError("the start gives non-finite Jacobians or Hessians")
+    feasible = GAP is None
+    J, n_eval = tr.cost, 1
+
+    def gap_of():
+        return 0.0 if model.GAP.shape[0] == 0 else float(np.max(np.abs(model.GAP)))
+
+    def grad_norm():
+        return float(np.linalg.norm(model.projected_gradient())) if feasible else np.nan
+
+    gn = grad_norm()
+    g_ref = gn                               # |g| at the first feasible iterate
+    mu = _Mu(o["mu0"], o["mu_min"], o["mu_max"], o["mu_factor"])
+    rec = Record(tr.u.ravel(), J, gn, extra=("reg", "gap"), reg=mu.mu, gap=gap_of())
+    floor = -DIVERGENCE_FACTOR * max(abs(J), 1.0)
+    alphas = 0.5 ** np.arange(o["max_halvings"] + 1)
+    bar = progress_bar(progress, max_iter, "fddp")
+    status, message, it = Status.MAX_ITER, f"reached max_iter = {max_iter}", 0
+
+    def mu_floor():
+        return (np.max(np.abs(model.G)) / (disc.tau * max(1.0, np.max(np.abs(model.tr.u)))))
+
+    def regularised_sweep():
+        while not model.sweep(mu.mu):
+            if not mu.increase(mu_floor()):
+                return False
+        return True
+
+    def stop_test(it):
+        if not feasible:
+            return None
+        if gn == 0.0:
+            return Status.CONVERGED, (f"converged: the (projected) gradient is exactly zero "
+                                      f"after {it} iterations, the gaps closed")
+        if o["gtol"] > 0 and gn <= o["gtol"] * g_ref:
+            return Status.CONVERGED, (f"converged: |g| <= {o['gtol']:g} |g| of the first "
+                                      f"feasible iterate after {it} iterations")
+        pred = -(model.dV[0] + model.dV[1])
+        if pred <= tol * abs(J) and (mu.mu <= o["mu_min"] or gn <= np.sqrt(tol) * g_ref):
+            return Status.CONVERGED, (f"converged: predicted decrease {pred:.3g} <= {tol:g} "
+                                      f"|J| after {it} iterations, the gaps closed")
+        return None
+
+    swept = regularised_sweep()
+    for it in range(1, max_iter + 1):
+        if not swept:
+            status, message = Status.NO_PROGRESS, (
+                f"stopped after {it - 1} iterations: Q_uu not positive definite up to "
+                f"mu = {o['mu_max']:g}")
+            it -= 1
+            break
+        stop = stop_test(it - 1)
+        if stop:
+            (status, message), it = stop, it - 1
+            break
+        mu_used = mu.mu
+        # predicted decrease alpha (d0 + alpha d1 / 2), Crocoddyl's form, with the gaps' terms
+        dV = model.dV
+        dg, dq = -dV[0] - dV[2], -2.0 * dV[1] + dV[3]
+        slope = model.slope() if feasible else -np.inf
+        accepted = None
+        for alpha in alphas if slope < 0.0 else ():
+            tr_new = model.trial(alpha)
+            if tr_new is None:
+                continue
+            n_eval += 1
+            if feasible:        # iLQR's test (Armijo on the closed-loop slope)
+                ok = tr_new.cost < J and tr_new.cost - J <= o["armijo"] * alpha * slope
+            else:
+                dx = tr_new.x - model.tr.x
+                dv = -float(np.einsum("ir,irc,ic->", model.GAP, model.VXX, dx))
+                d0, d1 = dg + dv, dq - 2.0 * dv
+                expected = alpha * (d0 + 0.5 * alpha * d1)
+                actual = J - tr_new.cost
+                ok = actual > (o["accept"] if expected > 0.0 else o["accept_increase"]) \
+                    * expected
+            if ok:
+                accepted = alpha
+                break
+        bar.update(1)
+        if accepted is not None:
+            was = model.GAP
+            if feasible or accepted == 1.0:
+                new_gap = None
+            else:
+                # the gaps left, recomputed at the new nodes (about (1 - alpha) of the old)
+                X, F = tr_new.x, tr_new.f
+                new_gap = np.zeros_like(X)
+                new_gap[1:] = (X[:-1] + disc.tau * F[:-1]) - X[1:]
+            model.set_gaps(new_gap)
+            if not model.linearize(tr_new):
+                model.set_gaps(was if was.shape[0] else None)
+                accepted = None
+                if not model.linearize(tr):
+                    status, message = Status.NON_FINITE, (
+                        f"stopped at iteration {it}: the derivatives became non-finite")
+                    rec.add(J, np.nan, np.nan, np.nan, False, reg=mu_used, gap=gap_of())
+                    break
+        if accepted is None:
+            rec.add(J, gn, np.nan, np.nan, False, reg=mu_used, gap=gap_of())
+            if not mu.increase(mu_floor()):
+                status, message = Status.NO_PROGRESS, (
+                    f"stopped at iteration {it}: no step was accepted up to "
+                    f"mu = {o['mu_max']:g}")
+                break
+            swept = regularised_sweep()
+            continue
+        tr, J = tr_new, tr_new.cost
+        if not feasible and model.GAP.shape[0] == 0:
+            feasible = True
+            gn = grad_norm()
+            g_ref = gn
+        else:
+            gn = grad_norm()
+        rec.add(J, gn, accepted, np.nan, True, reg=mu_used, gap=gap_of())
+        bar.set_postfix(J=f"{J:.10g}", refresh=False)
+        if J < floor:
+            status, message = Status.DIVERGED, (
+                f"diverged at iteration {it}: J = {J:.3g} < -{DIVERGENCE_FACTOR:g} max(|J0|, 1)")
+            break
+        if accepted >= 0.5:
+            mu.decrease()
+        elif accepted < 0.125:
+            mu.increase(mu_floor())
+        if callback is not None and callback(it, tr.u.copy(), J, gn):
+            status, message = Status.CALLBACK, f"stopped by callback at iteration {it}"
+            break
+        swept = regularised_sweep()
+    else:
+        if swept:
+            stop = stop_test(max_iter)
+            if stop:
+                status, message = stop
+    bar.close()
+    u_end = tr.u.copy()
+    if not feasible:
+        message += (f"; the gaps between shooting nodes did not close (max |gap| = "
+                    f"{gap_of():.3g}): cost and states are those of the rollout of u")
+        if status == Status.CONVERGED:        # never claimed while infeasible
+            status = Status.MAX_ITER
+    states = disc.simulate(u_end)
+    cost = tr.cost if feasible else float(disc.cost(u_end))
+    return OptimizeResult(u=u_end, states=states, cost=float(cost), success=status.success,
+                          status=status, message=message, n_iter=it, n_eval=n_eval,
+                          method="fddp", history=rec.as_dict(), eta0=float("nan"))

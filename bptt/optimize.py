@@ -23,7 +23,7 @@ from .steps import StepRule, initial_rate, step_rule
 
 __all__ = ["minimize", "METHODS", "OPTIONS"]
 
-METHODS = tuple(DIRECTIONS) + ("l-bfgs-b", "ilqr", "ddp")
+METHODS = tuple(DIRECTIONS) + ("l-bfgs-b", "ilqr", "ddp", "fddp")
 
 #: options of the CG/GD loop (Sec. IV) and their defaults; ``beta`` only for "momentum",
 #: the SuperSAB factors and ``on_increase`` only with ``step="supersab"``
@@ -35,7 +35,8 @@ _ILQR = ("tol", "mu0", "mu_min", "mu_max", "mu_factor", "armijo", "max_halvings"
 #: method -> the method-specific options it reads (beyond the common ones of :func:`minimize`)
 OPTIONS = {**{m: tuple(k for k in LOOP_DEFAULTS if k != "beta" or m == "momentum")
               for m in DIRECTIONS},
-           "l-bfgs-b": ("maxcor",), "ilqr": _ILQR, "ddp": _ILQR}
+           "l-bfgs-b": ("maxcor",), "ilqr": _ILQR, "ddp": _ILQR,
+           "fddp": _ILQR + ("x_guess", "accept", "accept_increase", "second_order")}
 
 #: what :func:`minimize` needs of ``disc`` (a Discretization, or e.g. HeldControls)
 _PROTOCOL = ("N", "n_u", "check_u", "cost", "value_and_gradient", "simulate")
@@ -90,7 +91,7 @@ def _check(disc, method, max_iter, gtol, ftol, window, callback, options):
         raise ValueError(f"ftol must be a finite float >= 0, got {ftol!r}")
     if window is not None and (not _is_int(window) or window < 1):
         raise ValueError(f"window must be a positive integer, got {window!r}")
-    if name in ("ilqr", "ddp"):
+    if name in ("ilqr", "ddp", "fddp"):
         for k, v in (("ftol", ftol), ("window", window)):
             if v is not None:
                 raise TypeError(f"option {k!r} is not used by method {name!r} (its stopping "
@@ -114,7 +115,7 @@ def _check(disc, method, max_iter, gtol, ftol, window, callback, options):
 
 
 #: methods that honour Problem(u_bounds=...) as bounds
-BOUNDED_METHODS = ("l-bfgs-b", "ilqr", "ddp")
+BOUNDED_METHODS = ("l-bfgs-b", "ilqr", "ddp", "fddp")
 
 
 def _check_bounds(disc, name):
@@ -160,7 +161,9 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
         rule instance of :mod:`bptt.directions`; beyond the paper,
         ``"l-bfgs-b"`` (scipy's, fed the same gradient), ``"ilqr"`` (Gauss–Newton
         Riccati sweep on the same Jacobians) and ``"ddp"`` (with the dynamics'
-        second derivatives), both of :mod:`bptt.ilqr`, order 1 only.
+        second derivatives), both of :mod:`bptt.ilqr`, order 1 only, and ``"fddp"``
+        (feasibility-driven multiple shooting from a state guess ``x_guess``,
+        :func:`bptt.ilqr.fddp`).
     max_iter : int
         Iteration budget (0: no step, ``u0`` is returned).
     gtol : float
@@ -208,7 +211,8 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
 
         ``"l-bfgs-b"``: ``maxcor`` (20). ``"ilqr"``/``"ddp"``: ``tol``, ``mu0``,
         ``mu_min``, ``mu_max``, ``mu_factor``, ``armijo``, ``max_halvings``
-        (see :func:`bptt.ilqr.ilqr`).
+        (see :func:`bptt.ilqr.ilqr`); ``"fddp"`` also ``x_guess``, ``accept``,
+        ``accept_increase``, ``second_order`` (see :func:`bptt.ilqr.fddp`).
 
     Returns
     -------
@@ -228,7 +232,7 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
         raise TypeError("design_bounds is given without design: pass design=[indices of "
                         "params] too, or drop design_bounds")
     _check_bounds(disc, name)
-    if name in ("l-bfgs-b", "ilqr", "ddp"):
+    if name in ("l-bfgs-b", "ilqr", "ddp", "fddp"):
         return _beyond_the_paper(name, disc, u0, max_iter, gtol, ftol, window, callback,
                                  progress, options)
     o = {**LOOP_DEFAULTS, **options}
@@ -325,7 +329,7 @@ def _beyond_the_paper(method, disc, u0, max_iter, gtol, ftol, window, callback, 
                       ftol=0.0 if ftol is None else ftol, window=50 if window is None else window,
                       callback=callback, progress=progress, **options)
     from . import ilqr
-    solver = ilqr.ilqr if method == "ilqr" else ilqr.ddp
+    solver = {"ilqr": ilqr.ilqr, "ddp": ilqr.ddp, "fddp": ilqr.fddp}[method]
     return solver(disc, u0, max_iter=max_iter, callback=callback, progress=progress, gtol=gtol,
                   **options)
 

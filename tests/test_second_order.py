@@ -129,3 +129,90 @@ def test_exact_hessian_same_iterates_as_differences_on_nonlinear(solver):
                                jacobian="analytic"), test_control(N), tol=1e-12)
     assert a.status == b.status == "converged"
     assert _rel(a.cost, b.cost) <= 1e-8
+
+
+# ---------------------------------------------------------------- FDDP (multiple shooting)
+from bptt.ilqr import fddp  # noqa: E402
+
+
+def _gaps(d, u, X):
+    F = np.array([X[i] + d.tau * d.problem.dynamics(X[i].copy(), u[i].copy(), i * d.tau,
+                                                    d.problem.params.copy())
+                  for i in range(d.N)])
+    return np.max(np.abs(F - X[1:]))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fddp_lq_from_an_infeasible_guess(seed):
+    """From random shooting nodes the gaps close and the exact discrete optimum is reached
+    (one full Newton step of the multiple-shooting LQ problem), via minimize too."""
+    pr = make_lq()
+    N = 200
+    d = bptt.discretize(pr, N, order=1, jacobian="analytic")
+    J_star = examples.lq_discrete_optimum(pr, N)
+    X = np.random.default_rng(seed).standard_normal((N + 1, 2))
+    assert _gaps(d, np.zeros((N, 1)), np.vstack([pr.x0, X[1:]])) > 0.5
+    res = bptt.minimize(d, np.zeros((N, 1)), method="fddp", x_guess=X)
+    assert res.method == "fddp" and res.status == "converged", res.message
+    assert _rel(res.cost, J_star) <= 1e-8
+    assert res.history["gap"][0] > 0.5 and res.history["gap"][-1] == 0.0
+    assert res.cost == d.cost(res.u)
+    np.testing.assert_array_equal(res.states, d.simulate(res.u))
+
+
+@pytest.mark.parametrize("guess", ["rollout", "line", "noisy"])
+def test_fddp_parallel_reactions_same_optimum_as_ddp(guess):
+    d = bptt.discretize(examples.parallel_reactions(weight=1e3), 1000, order=1)
+    u0 = np.ones((1000, 1))
+    ref = ddp(d, u0)
+    X = {"rollout": None, "line": np.linspace([1.0, 0.0], [0.2, 0.5], 1001),
+         "noisy": np.linspace([1.0, 0.0], [0.2, 0.5], 1001)
+         + 0.05 * np.random.default_rng(3).standard_normal((1001, 2))}[guess]
+    res = fddp(d, u0, x_guess=X, second_order=True, max_iter=100)
+    assert ref.status == res.status == "converged", res.message
+    assert _rel(res.cost, ref.cost) <= 1e-9
+    assert res.history["gap"][-1] == 0.0
+    if X is not None:
+        assert res.history["gap"][0] > 1e-4
+        # while gaps remain the history's cost is the multiple-shooting cost, not disc.cost
+        assert np.all(np.isnan(res.history["grad_norm"][res.history["gap"] > 0]))
+
+
+def test_fddp_bounded_lq_feasible_iterates_and_kkt():
+    """Box bounds with gaps: every accepted iterate's controls stay in the box and the
+    result agrees with iLQR's box-constrained optimum."""
+    pr = make_lq().replace(u_bounds=(-0.6, 0.6))
+    N = 200
+    d = bptt.discretize(pr, N, order=1, jacobian="analytic")
+    ref = ilqr(d, np.zeros((N, 1)), tol=1e-13)
+    seen = []
+    X = np.random.default_rng(5).standard_normal((N + 1, 2))
+    res = fddp(d, np.zeros((N, 1)), x_guess=X, tol=1e-13,
+               callback=lambda it, u, J, gn: seen.append(u.copy()) and False)
+    assert ref.status == res.status == "converged", res.message
+    assert np.any(np.abs(ref.u) == 0.6)                      # bounds active
+    assert all(np.all(np.abs(u) <= 0.6) for u in seen) and np.all(np.abs(res.u) <= 0.6)
+    assert _rel(res.cost, ref.cost) <= 1e-10
+    assert np.max(np.abs(res.u - ref.u)) <= 1e-6
+
+
+def test_fddp_status_honest_when_gaps_remain():
+    pr = make_lq()
+    N = 100
+    d = bptt.discretize(pr, N, order=1, jacobian="analytic")
+    X = 10.0 * np.random.default_rng(2).standard_normal((N + 1, 2))
+    res = fddp(d, np.zeros((N, 1)), x_guess=X, max_iter=0)
+    assert res.status == "max_iter" and "did not close" in res.message
+    assert res.cost == d.cost(res.u)      # the rollout's cost, not the shooting cost
+
+
+def test_fddp_bad_arguments():
+    d = bptt.discretize(make_lq(), 20, order=1)
+    with pytest.raises(ValueError, match="x_guess must be an array of shape"):
+        fddp(d, np.zeros((20, 1)), x_guess=np.zeros((20, 2)))
+    with pytest.raises(ValueError, match="x_guess must be finite"):
+        fddp(d, np.zeros((20, 1)), x_guess=np.full((21, 2), np.nan))
+    with pytest.raises(TypeError, match="option 'armijoo' is not used by method 'fddp'"):
+        fddp(d, np.zeros((20, 1)), armijoo=0.1)
+    with pytest.raises(TypeError, match="not used by method 'fddp'"):
+        bptt.minimize(d, np.zeros((20, 1)), method="fddp", bogus=1)
