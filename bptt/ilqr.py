@@ -20,7 +20,9 @@ One iteration
    ``B(i) = tau U(i)`` (eq. (36), from :meth:`Discretization.jacobians`:
    bitwise the adjoint's columns, computed in parallel as there), the
    gradient of ``tau F``, and a quadratic model of the stage cost: the
-   Hessian of the plain running cost ``F0`` by finite differences, the
+   Hessian of the plain running cost ``F0`` from ``Problem(running_cost_hessian=...)``,
+   else by forward differences of ``running_cost_gradient``, else by second
+   differences of ``F0``; the
    penalties of eq. (8) by their Gauss–Newton terms
    ``K_h h^2 -> 2 K_h h_z h_z^T`` and ``K_g g^2 H+(g) -> 2 K_g g_z g_z^T`` on the
    active ``g >= 0``; the terminal cost ``Phi0`` by differences and
@@ -41,7 +43,9 @@ One iteration
    ``H+`` and the step overshoots deep into it.
 3. Forward line search on the true nonlinear rollout: closed loop
    ``u(i) = ubar(i) + alpha k(i) + K(i) (x(i) - xbar(i))``, ``alpha = 1, 1/2, ...``,
-   the cost from :meth:`Discretization.trajectory`; Armijo's test against
+   the states, slopes and cost of that rollout computed in the same pass, bitwise
+   those of :meth:`Discretization.trajectory` (so the accepted rollout is the next
+   linearisation's trajectory, no pass computed twice); Armijo's test against
    the slope ``dJ/dalpha`` at 0 of that rollout (the adjoint gradient times
    the linearised closed-loop control change; a step whose slope is not
    negative is rejected without trials).
@@ -68,6 +72,13 @@ declare an actuator limit either as ``u_bounds`` or as an inequality of eq. (4).
 ``grad_norm`` is then that of the *projected* gradient (entries pushing a
 control on its bound outward set to zero), zero exactly at a KKT point; the
 stopping tests use it. Without bounds every result is bitwise as before.
+
+Multiple shooting
+-----------------
+:func:`fddp` starts from shooting nodes ``x(0..N)`` with gaps between them
+(feasibility-driven DDP, Mastalli et al. 2020): the same sweep with the value
+gradient taken at the end of each gap, a forward pass that shrinks every gap by
+``1 - alpha``, and iLQR's iterations once a full step has closed them.
 
 Iterations are Newton-like where the model is good: iLQR needs 3 on the
 18-state oscillator chain, DDP 4 on parallel reactions (to 1e-6). Where the

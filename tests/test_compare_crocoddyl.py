@@ -101,7 +101,8 @@ def test_chain_crocoddyl_and_bptt_reach_the_same_optimum():
 
 def test_compare_rows_are_consistent():
     rows = K.compare(("lq5",), N=200, repeats=1, out=lambda *a: None)
-    assert {r["method"] for r in rows} == {"bptt ilqr", "Crocoddyl DDP", "Crocoddyl FDDP"}
+    assert {r["method"] for r in rows} == {"bptt ilqr", "bptt ilqr exact", "Crocoddyl DDP",
+                                           "Crocoddyl FDDP"}
     J_star = examples.lq_discrete_optimum(K.bptt_problem("lq5"), 200)
     for r in rows:
         assert r["iterations"] == 1 and r["seconds"] > 0 and r["per_iteration"] == r["seconds"]
@@ -119,8 +120,9 @@ def test_bad_input_is_named():
 
 def test_profile_names_the_parts_of_an_iteration():
     prof = K.profile_iteration("lq5", N=50, repeats=1)
-    assert set(prof) == {"rollout", "jacobians", "linearize", "sweep", "closed_loop"}
+    assert set(prof) == {"rollout", "jacobians", "linearize", "sweep", "closed_loop", "trial"}
     assert all(np.isfinite(v) and v > 0 for v in prof.values())
+    assert set(K.profile_iteration("chain", N=50, repeats=1, exact=True)) == set(prof)
 
 
 def test_status_says_what_happened():

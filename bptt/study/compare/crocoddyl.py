@@ -32,7 +32,10 @@ second-order system (``StateVector(n).nv = n // 2``, velocities integrated
 first, then positions with the new velocity), which is not bptt's explicit
 Euler on a first-order state. Every node calls back into Python, so these rows
 time the Python call-back (about 2 x 2000 calls per iteration), not
-Crocoddyl's compiled speed; the ``lq5`` rows time compiled Crocoddyl.
+Crocoddyl's compiled speed; the ``lq5`` rows time compiled Crocoddyl. bptt runs twice:
+with its default finite-difference derivatives, and (``"... exact"`` rows) with the exact
+Jacobian, gradient and Hessian of :mod:`bptt.study.compare.exact`, the information
+Crocoddyl's models carry.
 
 Before anything is timed the Crocoddyl cost of a random control is checked
 against ``Discretization.cost`` (:func:`check_costs`; it agrees to about
@@ -294,8 +297,15 @@ def shooting_problem(name, N):
     return prob
 
 
-def _discretization(name, N):
+def _discretization(name, N, exact=False):
+    """bptt's discretisation; ``exact``: with the exact derivatives of
+    :mod:`bptt.study.compare.exact` (``jacobian="analytic"``, the information Crocoddyl's
+    models have), else bptt's default finite differences."""
     from ...discrete import discretize
+    if exact:
+        from .exact import with_exact_derivatives
+        return discretize(with_exact_derivatives(name, bptt_problem(name)), N, order=1,
+                          jacobian="analytic", threads=1)
     return discretize(bptt_problem(name), N, order=1, threads=1)
 
 
@@ -394,6 +404,10 @@ def compare(names=DEFAULT, N=None, repeats=7, rtol=1e-6, ipopt=False, out=print)
         runners = {}
         ric = PROBLEMS[name][1]
         runners[f"bptt {ric}"] = lambda ric=ric: CC.trace_bptt(d, u0, ric, max_iter=200)
+        if name in ("lq5", "chain"):
+            d_ex = _discretization(name, n_steps, exact=True)
+            runners[f"bptt {ric} exact"] = lambda ric=ric, d_ex=d_ex: CC.trace_bptt(
+                d_ex, u0, ric, max_iter=200)
         for s in ("ddp", "fddp"):
             runners[f"Crocoddyl {s.upper()}"] = lambda s=s: trace_crocoddyl(prob, u0, s)
         if ipopt and name in CC.PROBLEMS:
@@ -435,7 +449,7 @@ def compare(names=DEFAULT, N=None, repeats=7, rtol=1e-6, ipopt=False, out=print)
     return rows
 
 
-def profile_iteration(name, N=None, repeats=7):
+def profile_iteration(name, N=None, repeats=7, exact=False):
     """Where one bptt iLQR iteration spends its time, at the initial control of ``name``.
 
     Medians over ``repeats`` (s): ``rollout`` (one forward pass with its cost,
@@ -446,18 +460,23 @@ def profile_iteration(name, N=None, repeats=7):
     of the line search, step 3). The time to the first iterate of
     :func:`bptt.ilqr.ilqr` holds two linearisations (at ``u0`` and at the accepted
     point), one sweep, one closed-loop rollout and one rollout, plus the driver's
-    overhead outside these parts.
+    overhead outside these parts. ``exact``: with the exact derivatives of
+    :mod:`bptt.study.compare.exact` (``jacobian="analytic"``).
     """
     from ...ilqr import Model
     _check_name(name)
     N = N or PROBLEMS[name][0]
     d = _discretization(name, N)
+    if exact:
+        d = _discretization(name, N, exact=True)
     u0 = np.full((N, d.problem.n_u), PROBLEMS[name][2])
     model = Model(d, False)
     U, X = np.empty_like(u0), np.empty((N + 1, d.problem.n_x))
     parts = {"rollout": lambda: d.trajectory(u0), "jacobians": lambda: d.jacobians(tr),
              "linearize": lambda: model.linearize(tr), "sweep": lambda: model.sweep(0.0),
              "closed_loop": lambda: model.rollout(1.0, U, X)}
+    if hasattr(model, "trial"):
+        parts["trial"] = lambda: model.trial(1.0)
     tr = d.trajectory(u0)
     model.linearize(tr)
     times = {k: [] for k in parts}
