@@ -216,3 +216,26 @@ def test_fddp_bad_arguments():
         fddp(d, np.zeros((20, 1)), armijoo=0.1)
     with pytest.raises(TypeError, match="not used by method 'fddp'"):
         bptt.minimize(d, np.zeros((20, 1)), method="fddp", bogus=1)
+
+
+# ---------------------------------------------------------------- memoised callable look-ups
+def test_memoised_addresses_are_numbas():
+    """The memo returns exactly numba's addresses, also after a recompile, and exceptions
+    of user code still reach the caller with their message."""
+    from numba.experimental import function_type as ft
+
+    from bptt import _dispatch
+    from bptt._signatures import VECTOR_FN
+    assert _dispatch.installed()
+    sig = VECTOR_FN.signature
+    for get in (ft._get_wrapper_address, ft._get_jit_address):
+        a = get(_raising_dynamics, sig)
+        assert a == get(_raising_dynamics, sig) == get.__wrapped__(_raising_dynamics, sig) != 0
+    pr = bptt.Problem(_raising_dynamics, [1.0], 1.0, 1, running_cost=_raising_cost)
+    d = bptt.discretize(pr, 20, order=1)
+    with pytest.raises(Exception, match="dynamics.*control beyond 2"):
+        d.cost(np.full((20, 1), 3.0))
+    _raising_dynamics.recompile()
+    assert ft._get_jit_address(_raising_dynamics, sig) == \
+        ft._get_jit_address.__wrapped__(_raising_dynamics, sig)
+    assert d.cost(np.zeros((20, 1))) == bptt.discretize(pr, 20, order=1).cost(np.zeros((20, 1)))
