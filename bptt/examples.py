@@ -102,50 +102,56 @@ def _lq_unpack(p):
 
 
 @njit(cache=True)
-def _quadratic_form(M, v):
-    # v^T M v by loops: for the small sizes here a BLAS call costs more than the arithmetic
+def _quadratic_form(p, o, v):
+    # v^T M v, M row-major at p[o:]: read in place (no views per call) and by loops (a
+    # BLAS call costs more than the arithmetic at these sizes)
+    k = v.size
     acc = 0.0
-    for r in range(v.size):
+    for r in range(k):
         s = 0.0
-        for c in range(v.size):
-            s += M[r, c] * v[c]
+        for c in range(k):
+            s += p[o + r * k + c] * v[c]
         acc += v[r] * s
     return acc
 
 
 @njit(cache=True)
 def _lq_dynamics(x, u, t, p):
-    A, B, Q, R, S = _lq_unpack(p)
-    out = np.empty(x.size)
-    for r in range(x.size):
+    n, m = x.size, u.size
+    oa, ob = 2, 2 + n * n
+    out = np.empty(n)
+    for r in range(n):
         acc = 0.0
-        for c in range(x.size):
-            acc += A[r, c] * x[c]
-        for c in range(u.size):
-            acc += B[r, c] * u[c]
+        for c in range(n):
+            acc += p[oa + r * n + c] * x[c]
+        for c in range(m):
+            acc += p[ob + r * m + c] * u[c]
         out[r] = acc
     return out
 
 
 @njit(cache=True)
 def _lq_running(x, u, t, p):
-    A, B, Q, R, S = _lq_unpack(p)
-    return _quadratic_form(Q, x) + _quadratic_form(R, u)
+    n, m = x.size, u.size
+    oq = 2 + n * n + n * m
+    return _quadratic_form(p, oq, x) + _quadratic_form(p, oq + n * n, u)
 
 
 @njit(cache=True)
 def _lq_terminal(x, p):
-    A, B, Q, R, S = _lq_unpack(p)
-    return _quadratic_form(S, x)
+    n, m = x.size, int(p[1])
+    return _quadratic_form(p, 2 + 2 * n * n + n * m + m * m, x)
 
 
 @njit(cache=True)
 def _lq_jacobian(x, u, t, p):
-    A, B, Q, R, S = _lq_unpack(p)
-    n, m = B.shape
+    n, m = x.size, u.size
     out = np.empty((n, n + m))
-    out[:, :n] = A
-    out[:, n:] = B
+    for r in range(n):
+        for c in range(n):
+            out[r, c] = p[2 + r * n + c]
+        for c in range(m):
+            out[r, n + c] = p[2 + n * n + r * m + c]
     return out
 
 

@@ -14,42 +14,37 @@ __all__ = ["with_exact_derivatives", "lq_gradient", "lq_hessian"]
 
 
 @njit(cache=True)
-def _lq_parts(p):
-    # params of bptt.examples.linear_quadratic: [n, m, A, B, Q, R, S] (row-major)
-    n, m = int(p[0]), int(p[1])
-    o = 2 + n * n + n * m
-    Q = p[o:o + n * n].reshape(n, n)
-    R = p[o + n * n:o + n * n + m * m].reshape(m, m)
-    return n, m, Q, R
-
-
-@njit(cache=True)
 def lq_gradient(x, u, t, p):
-    n, m, Q, R = _lq_parts(p)
+    # params of bptt.examples.linear_quadratic: [n, m, A, B, Q, R, S] (row-major), read in place
+    n, m = x.size, u.size
+    oq = 2 + n * n + n * m
+    orr = oq + n * n
     out = np.empty(n + m)
     for r in range(n):
         acc = 0.0
         for c in range(n):
-            acc += (Q[r, c] + Q[c, r]) * x[c]
+            acc += (p[oq + r * n + c] + p[oq + c * n + r]) * x[c]
         out[r] = acc
     for r in range(m):
         acc = 0.0
         for c in range(m):
-            acc += (R[r, c] + R[c, r]) * u[c]
+            acc += (p[orr + r * m + c] + p[orr + c * m + r]) * u[c]
         out[n + r] = acc
     return out
 
 
 @njit(cache=True)
 def lq_hessian(x, u, t, p):
-    n, m, Q, R = _lq_parts(p)
+    n, m = x.size, u.size
+    oq = 2 + n * n + n * m
+    orr = oq + n * n
     H = np.zeros((n + m, n + m))
     for r in range(n):
         for c in range(n):
-            H[r, c] = Q[r, c] + Q[c, r]
+            H[r, c] = p[oq + r * n + c] + p[oq + c * n + r]
     for r in range(m):
         for c in range(m):
-            H[n + r, n + c] = R[r, c] + R[c, r]
+            H[n + r, n + c] = p[orr + r * m + c] + p[orr + c * m + r]
     return H
 
 

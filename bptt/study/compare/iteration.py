@@ -6,7 +6,8 @@ One process, one thread (bptt ``threads=1``, Crocoddyl ``nthreads = 1``), every 
 warm, the solvers interleaved over ``rounds`` and medians reported (seconds):
 
 - ``lq5_iteration``: one iLQR iteration on the 5-state LQ problem (N = 2000) from
-  ``u = 0`` (its first iterate is the exact discrete optimum): bptt with its default
+  ``u = 0`` (its first iterate is the exact discrete optimum), the time from the call to
+  the first iterate (the callback) for every solver: bptt with its default
   finite-difference derivatives (``fd``) and with exact ones (``exact``:
   :mod:`bptt.study.compare.exact`, ``jacobian="analytic"``); Crocoddyl's FDDP on its
   compiled ``ActionModelLQR`` to its first iterate (:mod:`bptt.study.compare.crocoddyl`).
@@ -180,9 +181,8 @@ def measure(rounds=5, ipopt=False, out=print):
 
 
 def _timed(solver, d, u0):
-    ts = time.perf_counter()
-    solver(d, u0, max_iter=1)
-    return time.perf_counter() - ts
+    """Seconds from the call to the first iterate (the callback), as Crocoddyl's rows."""
+    return _time_to(solver, d, u0, np.inf, max_iter=1)
 
 
 def main(argv=None):
