@@ -580,6 +580,10 @@ def fddp(disc: Discretization, u0, x_guess=None, max_iter: int = 100, tol: float
             raise ValueError("x_guess must be finite, got NaN or inf entries")
         X = np.array(X, order="C")
         X[0] = disc.problem.x0
+        try:
+            disc.trajectory(u)      # the first pass: the Discretization's checks of u0
+        except NonFiniteError:
+            pass                    # a rollout may diverge where the nodes do not
         got = model.nodes(X, u)
         if got is None:
             raise NonFiniteError("x_guess with u0 gives a non-finite slope or cost at a node")
@@ -728,8 +732,15 @@ def fddp(disc: Discretization, u0, x_guess=None, max_iter: int = 100, tol: float
                     f"{gap_of():.3g}): cost and states are those of the rollout of u")
         if status == Status.CONVERGED:        # never claimed while infeasible
             status = Status.MAX_ITER
-    states = disc.simulate(u_end)
-    cost = tr.cost if feasible else float(disc.cost(u_end))
+    if feasible:
+        states, cost = tr.x.copy(), tr.cost
+    else:
+        try:
+            rollout = disc.trajectory(u_end)
+            states, cost = rollout.x, rollout.cost
+        except NonFiniteError:
+            states, cost = tr.x.copy(), np.inf
+            message += "; that rollout is not finite (states: the shooting nodes)"
     return OptimizeResult(u=u_end, states=states, cost=float(cost), success=status.success,
                           status=status, message=message, n_iter=it, n_eval=n_eval,
                           method="fddp", history=rec.as_dict(), eta0=float("nan"))

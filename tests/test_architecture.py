@@ -157,6 +157,14 @@ def test_no_import_circle():
     assert not cycles, "import circles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
 
 
+#: private names of another package read on purpose, with the reason
+ALLOWED_PRIVATE = {
+    "_dispatch.py": ({"ft._get_wrapper_address", "ft._get_jit_address"},
+                     "numba's address look-ups of first-class function arguments, memoised "
+                     "(numba offers no public hook for them)"),
+}
+
+
 def test_no_private_names_across_modules():
     bad = []
     for name, path in MODULES.items():
@@ -178,5 +186,8 @@ def test_no_private_names_across_modules():
             if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
                     and not node.attr.startswith("__") and isinstance(node.value, ast.Name)
                     and node.value.id in aliases):
-                bad.append(f"{path.relative_to(PKG)}:{node.lineno}: {node.value.id}.{node.attr}")
+                where = str(path.relative_to(PKG))
+                if f"{node.value.id}.{node.attr}" in ALLOWED_PRIVATE.get(where, ((),))[0]:
+                    continue
+                bad.append(f"{where}:{node.lineno}: {node.value.id}.{node.attr}")
     assert not bad, "private names read across modules:\n" + "\n".join(bad)
