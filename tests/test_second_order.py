@@ -239,3 +239,13 @@ def test_memoised_addresses_are_numbas():
     assert ft._get_jit_address(_raising_dynamics, sig) == \
         ft._get_jit_address.__wrapped__(_raising_dynamics, sig)
     assert d.cost(np.zeros((20, 1))) == bptt.discretize(pr, 20, order=1).cost(np.zeros((20, 1)))
+
+
+def test_fddp_user_exception_is_named():
+    pr = bptt.Problem(_raising_dynamics, [1.0], 1.0, 1, running_cost=_raising_cost)
+    d = bptt.discretize(pr, 20, order=1)
+    X = np.linspace([1.0], [0.0], 21)
+    with pytest.raises(Exception, match="dynamics.*control beyond 2"):
+        fddp(d, np.full((20, 1), 3.0), x_guess=X)
+    res = fddp(d, np.zeros((20, 1)), x_guess=X)       # the same problem, inside the region
+    assert res.status == "converged" and res.history["gap"][0] > 0
