@@ -184,7 +184,7 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
         adjoint, eq. (15) weights). The decision vector is ``[u.ravel(), theta]``
         (:class:`bptt.design.JointDesign`; ``callback`` receives it as a row). Only
         for a :class:`Discretization`; ``"l-bfgs-b"`` and the CG/GD methods
-        (these without any bounds); ``"ilqr"``/``"ddp"`` refuse it.
+        (these without any bounds); ``"ilqr"``/``"ddp"``/``"fddp"`` refuse it.
     design_bounds : pair ``(lo, hi)``, optional
         Bounds of the design, floats or one per entry (``-inf``/``inf`` open), kept
         by ``"l-bfgs-b"`` (the start is clipped into them).
@@ -302,7 +302,7 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
 
 def _joint(disc, u0, name, method, design, design_bounds, kw):
     """Controls and ``p[design]`` together (:class:`bptt.design.JointDesign`)."""
-    if name in ("ilqr", "ddp"):
+    if name in ("ilqr", "ddp", "fddp"):
         raise ValueError(
             f"method {name!r} cannot optimise design parameters: its Riccati sweep solves "
             f"one quadratic subproblem per step in that step's control, and a parameter "
