@@ -61,6 +61,11 @@ from numba import njit, prange, types
 
 from ._signatures import (FINAL_FN, JACOBIAN_FN, MAT, SCALAR_FN, TERMINAL_FN, VEC,
                           VECTOR_FN, float64, int64)
+from . import _dispatch
+
+# Every kernel call resolves its callable arguments' addresses anew (tens of us each):
+# memoise those look-ups once for the whole package, whichever kernel runs first.
+_dispatch.install()
 
 # One parallel region per gradient, followed by serial work (the next forward pass):
 # idle OpenMP threads must sleep, not spin. A spinning worker doubled the wall time of

@@ -90,7 +90,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _bounds, _checks, _dispatch
+from . import _bounds, _checks
 from . import _ilqr_kernels as IK
 from . import _kernels as K
 from .discrete import Discretization, NonFiniteError, Trajectory
@@ -99,9 +99,6 @@ from .status import Status, zero_gradient_message, zero_gradient_refuted
 from .steps import DIVERGENCE_FACTOR
 
 __all__ = ["ilqr", "ddp", "fddp", "Model"]
-
-# every kernel call resolves its callable arguments anew; memoise those look-ups
-_dispatch.install()
 
 
 def ilqr(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callback=None,
