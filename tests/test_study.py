@@ -241,3 +241,29 @@ def test_one_reach_for_positive_and_negative_costs():
     assert book.reach([3.0, 2.5], t[:2], 2.0, 0.1) == (None, None)
     tr = {"cost": np.array([3.0, -1.5, -2.0]), "time": t[:3], "iteration": np.array([0, 4, 9])}
     assert CC.reach(tr, -2.0, 0.3) == (4, 1.0)       # the solver's count, same test
+
+
+def test_an_interrupt_swallowed_on_the_way_stops_the_run_before_any_write(tmp_path):
+    """numba swallows a KeyboardInterrupt raised while it compiles; under
+    ``interrupt.sticky()`` the store still refuses the next write (commit or checkpoint),
+    so the old output stays, and the record is cleared when the block ends."""
+    from bptt.study import interrupt
+    st = store.Store(tmp_path / "r", create=True)
+    before = {"results.json": b'{"old": true}'}
+    st.commit(before)
+    parts = store.Checkpoints(st, {"run": 1})
+    kept = sorted(os.listdir(parts.path))
+    with interrupt.sticky():
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)              # the handler runs here
+        except KeyboardInterrupt:
+            pass                         # swallowed, as by a compile
+        with pytest.raises(interrupt.Interrupted):
+            st.commit({"results.json": b'{"new": true}'})
+        with pytest.raises(interrupt.Interrupted):
+            parts.put("fig1", {"u": np.zeros(3)}, {})
+    assert _contents(tmp_path / "r") == before
+    assert sorted(os.listdir(parts.path)) == kept
+    st.commit({"results.json": b'{"new": true}'})      # outside the block: writes again
+    assert _contents(tmp_path / "r") == {"results.json": b'{"new": true}'}

@@ -33,6 +33,7 @@ def main(argv=None):
         ap.error(f"--workers must be >= 0, got {a.workers}")
     if a.retries < 0:
         ap.error(f"--retries must be >= 0, got {a.retries}")
+    from . import interrupt
     from .map import GridError, StoreError, StudyError, get_grid, run_grid
     try:
         g = get_grid(a.grid)
@@ -40,8 +41,9 @@ def main(argv=None):
         ap.error(str(exc))
     out = a.out or os.path.join("results", "map", g.name)
     try:
-        run_grid(g, out, workers=a.workers, scheduler=a.scheduler,
-                 progress=not a.no_progress, retries=a.retries)
+        with interrupt.sticky():    # a Ctrl-C that numba swallows still stops the run
+            run_grid(g, out, workers=a.workers, scheduler=a.scheduler,
+                     progress=not a.no_progress, retries=a.retries)
     except (GridError, StudyError, StoreError) as exc:
         ap.error(str(exc))
     except KeyboardInterrupt:

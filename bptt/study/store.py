@@ -30,6 +30,8 @@ import tempfile
 
 import numpy as np
 
+from . import interrupt
+
 __all__ = ["SCHEMA", "MANIFEST", "StoreError", "Store", "Checkpoints", "open_store",
            "check_writable", "load", "read_json", "write_atomic", "json_bytes", "npz_bytes", "adopt",
            "main"]
@@ -208,6 +210,7 @@ class Store:
 
     def commit(self, files: dict, remove=()):
         """Replace or add ``files`` (name -> bytes) and drop ``remove``, all at once."""
+        interrupt.check()   # an interrupt swallowed earlier stops the run before any write
         bad = [n for n in files if os.path.basename(n) != n or n.startswith(".") or n == MANIFEST]
         if bad:
             raise ValueError(f"files must be plain file names, got {bad}")
@@ -311,6 +314,7 @@ class Checkpoints:
         return arrays, meta
 
     def put(self, name, arrays: dict, meta):
+        interrupt.check()
         buf = io.BytesIO()
         np.savez(buf, meta=np.array(json.dumps(meta, default=float)),
                  **{k: np.asarray(v) for k, v in arrays.items()})

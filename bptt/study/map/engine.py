@@ -15,6 +15,7 @@ import os
 import sys
 import time
 
+from .. import interrupt
 from .grid import get_grid
 from .store import prepare, scan, write_task
 from .task import STEER_KEYS, solve
@@ -212,6 +213,7 @@ def _summary_line(s):
 
 def _record(out, g, tid, spec, res, prog, summary):
     write_task(out, tid, spec, res, g.trajectory_every)
+    interrupt.check()   # after the write: the finished task is kept, the next one not started
     summary["done" if res["status"] == "ok" else "failed"] += 1
     prog.update(res["status"])
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ...controls import coarse_to_fine
 from ...optimize import minimize
-from .. import store
+from .. import interrupt, store
 from ..case import CASES, MANOEUVRE, N, OPTIMISED, TAU, Setting, build, record
 from ..cli import count, output_dir
 from .claims import metrics
@@ -256,15 +256,16 @@ def main(argv=None):
             store.load(a.out)
         except (store.StoreError, OSError) as exc:
             ap.error(f"argument --out: {exc}")
-    if a.formulation:
-        formulation_study(a.out)
-    elif a.coarse:
-        coarse_study(a.out)
-    elif a.speed:
-        for case in ("fig1", "fig2"):
-            speed(a.out, case)
-    else:
-        study(a.out, a.lbfgs_iter, a.ilqr_iter, a.dy_iter, a.cases)
+    with interrupt.sticky():    # a Ctrl-C that numba swallows still stops the run
+        if a.formulation:
+            formulation_study(a.out)
+        elif a.coarse:
+            coarse_study(a.out)
+        elif a.speed:
+            for case in ("fig1", "fig2"):
+                speed(a.out, case)
+        else:
+            study(a.out, a.lbfgs_iter, a.ilqr_iter, a.dy_iter, a.cases)
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ from ...problem import Problem
 from ...vehicle import IX, IY, N_STATES
 from ...vehicle.layout import J_X, J_Y
 from ...vehicle.params import check_mu
-from .. import store
+from .. import interrupt, store
 from ..case import CASES, N, TAU, TF, Setting, build, passive, record
 from ..cli import output_dir
 from ..manoeuvres import (control_bounds, control_bounds_jacobian, driver_rhs,
@@ -452,7 +452,8 @@ def main(argv=None):
         store.load(a.out)
     except (store.StoreError, OSError) as exc:
         ap.error(f"argument --out: {exc}")
-    run(a.out, a.parts, a.mu)
+    with interrupt.sticky():    # a Ctrl-C that numba swallows still stops the run
+        run(a.out, a.parts, a.mu)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ import numpy as np
 
 from ...discrete import NonFiniteError, discretize
 from ...optimize import minimize
-from .. import store
+from .. import interrupt, store
 from ..cli import count, nonnegative, output_dir
 from ..book import best_constant_eta
 from ..case import (CASES, MANOEUVRE, N, OPTIMISED, TAU, TF, Setting, build, passive,
@@ -398,8 +398,9 @@ def main(argv=None):
     ap.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     a = ap.parse_args(argv)
     output_dir(ap, a.out)
-    run(a.out, a.iterations, a.gd_iterations, a.beta_max, a.ftol, a.window, a.max_converge,
-        progress=not a.no_progress, figures=not a.no_figures)
+    with interrupt.sticky():    # a Ctrl-C that numba swallows still stops the run
+        run(a.out, a.iterations, a.gd_iterations, a.beta_max, a.ftol, a.window, a.max_converge,
+            progress=not a.no_progress, figures=not a.no_figures)
 
 
 if __name__ == "__main__":
