@@ -1,0 +1,77 @@
+"""``python -m bptt.study.future --out results``: the studies of chapter 9, stored."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+from .. import store
+from ..cli import count, output_dir
+from . import minimum_time as mt
+
+JSON, NPZ = "future.json", "future_trajectories.npz"
+
+
+def minimum_time_study(N, max_iter, steps, configurations, log=print):
+    """Every configuration's minimum time, then the bisection check of each."""
+    course = mt.Course()
+    out, arrays, driver = {"course": course.as_dict(), "N": N, "configurations": {}}, {}, None
+    for name in configurations:
+        t0 = time.perf_counter()
+        kw = {}
+        if name != "driver":
+            if driver is None:
+                raise ValueError("the driver's run must come first: the actuators replay its "
+                                 "front steering")
+            kw = {"delta_f": driver["delta_f"], "dt_f": driver["T"] / N}
+        r = mt.solve_minimum_time(course, name, N, max_iter=max_iter, **kw)
+        wall = time.perf_counter() - t0
+        if name == "driver":
+            # the front road-wheel angle the driver's car saw: scale_delta_f rad per unit
+            sdf = course.vp.scale_delta_f
+            driver = {"T": r["T"], "delta_f": sdf * np.append(r["u"][:, 0], r["u"][-1, 0])}
+        t0 = time.perf_counter()
+        b = mt.bisect_fixed_T(r["problem"], r["T"], N, r["u"], steps=steps, max_iter=max_iter)
+        out["configurations"][name] = {
+            "T": r["T"], "cost": r["cost"], "status": r["status"],
+            "iterations": r["iterations"], "dJdT": r["dJdT"], "limits": r["limits"],
+            "wall_s": wall, "bisection": b, "bisection_wall_s": time.perf_counter() - t0}
+        key = name.replace("+", "_")
+        arrays[f"{key}_t"], arrays[f"{key}_x"], arrays[f"{key}_u"] = r["t"], r["x"], r["u"]
+        log(f"{name}: T* = {r['T']:.4f} s ({r['status']}, {r['iterations']} it, {wall:.0f} s); "
+            f"bisection T = {b['T_sweep']:.4f} s (bracketed: {b['bracketed']})")
+    if driver is not None:
+        arrays["driver_delta_f"] = driver["delta_f"]
+    return out, arrays
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m bptt.study.future", description=__doc__)
+    ap.add_argument("--out", default="results", help="the store directory (default: results)")
+    ap.add_argument("--N", type=count(10), default=1800,
+                    help="steps of s in [0, 1] (1800: tau <= 3 ms for T <= 5.4 s)")
+    ap.add_argument("--max-iter", type=count(1), default=300, help="L-BFGS-B iterations per run")
+    ap.add_argument("--bisection-steps", type=count(0), default=2)
+    ap.add_argument("--configurations", nargs="+", default=list(mt.CONFIGURATIONS),
+                    choices=mt.CONFIGURATIONS)
+    a = ap.parse_args(argv)
+    output_dir(ap, a.out)
+    confs = [c for c in mt.CONFIGURATIONS if c in a.configurations]
+    if confs and confs[0] != "driver":
+        ap.error("argument --configurations: the driver must be included (the actuators "
+                 "replay its front steering)")
+    t0 = time.perf_counter()
+    res, arrays = minimum_time_study(a.N, a.max_iter, a.bisection_steps, confs)
+    doc = {"minimum_time": res, "wall_s": time.perf_counter() - t0,
+           "settings": {"N": a.N, "max_iter": a.max_iter, "bisection_steps": a.bisection_steps}}
+    st = store.Store(a.out, create=True)
+    st.commit({JSON: store.json_bytes(doc), NPZ: store.npz_bytes(arrays)})
+    print(f"wrote {JSON} and {NPZ} to {st.path} ({doc['wall_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
