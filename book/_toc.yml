@@ -10,6 +10,7 @@ chapters:
   - file: notebooks/06_tracking
   - file: notebooks/07_roll
   - file: notebooks/08_against_tools
+  - file: notebooks/09_future_work
   - file: notebooks/10_map
   - file: notation
   - file: references

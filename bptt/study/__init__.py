@@ -10,6 +10,8 @@ imports anything from here.
 - :mod:`~bptt.study.paper`: Sec. V reproduced (``python -m bptt.paper``): runner,
   claims, figures, best known costs, the vehicle benchmarks;
 - :mod:`~bptt.study.compare`: comparisons with other tools (chapter 8, CasADi);
+- :mod:`~bptt.study.future`: the paper's future work on the car (chapter 9: minimum
+  time through the corridor, ``python -m bptt.study.future``);
 - :mod:`~bptt.study.book`: finite-difference references and helpers of the chapters;
 - :mod:`~bptt.study.bench`: speed benchmarks (``python -m bptt.bench``).
 
@@ -18,7 +20,7 @@ Subpackages load on first use (``bptt.study.paper`` imports matplotlib only to d
 
 import importlib
 
-_SUBMODULES = ("case", "manoeuvres", "store", "paper", "compare", "book", "bench")
+_SUBMODULES = ("case", "manoeuvres", "store", "paper", "compare", "future", "book", "bench")
 #: names of the design-space study, loaded from :mod:`bptt.study.map` on first use
 _MAP_NAMES = ("load", "run_grid")
 

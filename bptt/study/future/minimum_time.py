@@ -37,7 +37,7 @@ from ...problem import Problem
 from ...vehicle import IX, jac10, params_end, rhs10
 from ..case import record
 from ..manoeuvres import DoubleLaneChange, corridor_and_bounds, corridor_and_bounds_jacobian
-from ..manoeuvres.lane_change import BLOCK as _MBLOCK, M_RU0, M_RU1
+from ..manoeuvres.lane_change import M_RU0, M_RU1
 
 __all__ = ["Course", "unit_cost", "unit_cost_gradient", "reach_end", "course_problem",
            "solve_minimum_time", "fixed_T_solve", "bisect_fixed_T", "limits",
@@ -164,7 +164,7 @@ def solve_minimum_time(course: Course, actuators: str, N: int, T_bounds=(4.3, 5.
     ft = free_final_time(pr, tuple(T_bounds), T0)
     disc = discretize(ft, N, jacobian="analytic")
     iT = pr.params.size
-    u0 = np.zeros((N, man_width())) if u0 is None else u0
+    u0 = np.zeros((N, vehicle.actuators.WIDTH)) if u0 is None else u0
     res, runs = _solve(disc, u0, max_iter, design=[iT], bounds=tuple(T_bounds))
     T = float(res.design[0])
     t = T * disc.t
@@ -177,10 +177,6 @@ def solve_minimum_time(course: Course, actuators: str, N: int, T_bounds=(4.3, 5.
 def _dJdT(disc, res):
     d = disc.with_params(res.params)
     return float(d.param_gradient(res.u, [res.params.size - 1])[2][0])
-
-
-def man_width():
-    return vehicle.actuators.WIDTH
 
 
 def fixed_T_solve(pr: Problem, T: float, N: int, u0, max_iter=300, tol=0.01):
