@@ -42,7 +42,7 @@ def test_limits_of_a_straight_run(course):
     edge is closest at the start, 1.25 m away; the lower edge Y_R - 1.25 is violated by
     Y_max - 1.25 at the centre X0."""
     pr = mt.course_problem(course, "driver")
-    N, T = 400, 5.0
+    N, T = 400, 4.0          # ends before X_end
     disc = bptt.discretize(pr.replace(tf=T), N)
     u = np.zeros((N, 2))
     x = disc.simulate(u)
@@ -56,6 +56,26 @@ def test_limits_of_a_straight_run(course):
     assert abs(lim["margin_lower"] - expect) < 1e-9
     assert abs(lim["X_lower"] - m.X0) <= np.max(np.diff(X))
     assert lim["ay_peak_g"] < 1e-6 and lim["beta_peak_deg"] < 1e-6
+    assert X[-1] < course.X_end
+
+
+def test_the_corridor_ends_at_X_end(course):
+    """Past X_end the corridor entries are inactive (and their Jacobian rows zero); the
+    control bounds still apply; before it they are those of the lane change."""
+    from bptt.study.manoeuvres import corridor_and_bounds
+    pr = mt.course_problem(course, "driver")
+    p = pr.params
+    x, u = pr.x0.copy(), np.array([20.0, 0.0])
+    x[IY] = 3.0
+    for X, inside in ((course.X_end - 1.0, True), (course.X_end + 1.0, False)):
+        x[IX] = X
+        g, J = mt.course_constraints(x, u, 0.0, p), mt.course_constraints_jacobian(x, u, 0.0, p)
+        ref = corridor_and_bounds(x, u, 0.0, p)
+        assert np.array_equal(g[2:], ref[2:]) and g[2] > 0       # |u0| = 20 > 10 deg
+        if inside:
+            assert np.array_equal(g, ref) and g[0] > 0           # 3 m above the centre line
+        else:
+            assert np.all(g[:2] == -1.0) and np.all(J[:2] == 0.0)
 
 
 def test_course_problem_refuses_a_missing_or_spurious_steering(course):

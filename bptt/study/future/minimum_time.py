@@ -4,7 +4,7 @@ paper: its stated future work, "minimum-time problems").
 The course is the double lane change of :mod:`bptt.study.manoeuvres.lane_change`: the
 car enters at ``U0`` at ``X = 0`` and must reach ``X_end`` while staying within the
 corridor ``|Y - Y_R(X)| <= Y_offset`` (44) (the super-Gaussian (42) is a function of
-the position ``X``, so the corridor does not move with time). The problem on
+the position ``X``, so the corridor does not move with time; it ends at ``X_end``). The problem on
 ``[0, T]`` is
 
     min T + int_0^T (R_u |u|^2 + K_g g(x, u)^2 H+(g)) dt + K_b min(X(T) - X_end, 0)^2,
@@ -40,7 +40,8 @@ from ..manoeuvres import DoubleLaneChange, corridor_and_bounds, corridor_and_bou
 from ..manoeuvres.lane_change import M_RU0, M_RU1
 
 __all__ = ["Course", "unit_cost", "unit_cost_gradient", "reach_end", "course_problem",
-           "solve_minimum_time", "fixed_T_solve", "bisect_fixed_T", "limits",
+           "solve_minimum_time", "fixed_T_solve", "bisect_fixed_T", "retimed", "limits",
+           "course_constraints", "course_constraints_jacobian",
            "CONFIGURATIONS"]
 
 #: the configurations of the study: the driver alone, then the actuators
@@ -73,6 +74,27 @@ def reach_end(x, p):
     b = np.empty(1)
     b[0] = min(x[IX] - p[p.size - 1], 0.0)
     return b
+
+
+@njit(cache=True)
+def course_constraints(x, u, t, p):
+    """Corridor (44) and control bounds (:func:`corridor_and_bounds`) up to ``X_end``; past the
+    end of the course the corridor no longer applies (its two entries inactive, -1)."""
+    g = corridor_and_bounds(x, u, t, p)
+    if x[IX] > p[p.size - 1]:
+        g[0] = -1.0
+        g[1] = -1.0
+    return g
+
+
+@njit(cache=True)
+def course_constraints_jacobian(x, u, t, p):
+    """``[dg/dx, dg/du]`` of :func:`course_constraints`."""
+    J = corridor_and_bounds_jacobian(x, u, t, p)
+    if x[IX] > p[p.size - 1]:
+        J[0, :] = 0.0
+        J[1, :] = 0.0
+    return J
 
 
 class Course:
@@ -112,10 +134,11 @@ def course_problem(course: Course, actuators: str, delta_f=None, dt_f=None,
         pv = course.vp.to_array(mu=course.mu, actuators=actuators,
                                 delta_f=np.ascontiguousarray(delta_f, float), dt=float(dt_f))
     p = np.concatenate([pv, man.block(1.0), [course.X_end]])
-    g, dg, w = man.constraints("roll")
+    w = man.constraints("roll")[2]
     return Problem(rhs10, vehicle.initial_state(man.U0, course.vp), tf, man.n_u,
                    running_cost=unit_cost, running_cost_gradient=unit_cost_gradient,
-                   inequality=g, inequality_jacobian=dg, inequality_weight=w,
+                   inequality=course_constraints, inequality_jacobian=course_constraints_jacobian,
+                   inequality_weight=w,
                    final=reach_end, final_weight=course.end_weight, params=p,
                    dynamics_jacobian=jac10)
 
@@ -144,7 +167,7 @@ def limits(course: Course, actuators, x, u, t, p) -> dict:
     smallest margin to each corridor edge (m; < 0 is a violation), where it occurs (X),
     ``X(T) - X_end`` and the final speed."""
     N = u.shape[0]
-    g = np.array([corridor_and_bounds(x[i], u[min(i, N - 1)], t[i], p) for i in range(N + 1)])
+    g = np.array([course_constraints(x[i], u[min(i, N - 1)], t[i], p) for i in range(N + 1)])
     rec = record(x, u, t, p, actuators)
     out = {"ay_peak_g": float(np.max(np.abs(rec["ay"])) / course.vp.g),
            "beta_peak_deg": float(np.degrees(np.max(np.abs(rec["beta"])))),
@@ -185,7 +208,7 @@ def fixed_T_solve(pr: Problem, T: float, N: int, u0, max_iter=300, tol=0.01):
     disc = discretize(pr.replace(tf=float(T)), N, jacobian="analytic")
     res, _ = _solve(disc, u0, max_iter)
     x, u, p = res.states, res.u, pr.params
-    g = np.array([corridor_and_bounds(x[i], u[min(i, N - 1)], 0.0, p)[:2]
+    g = np.array([course_constraints(x[i], u[min(i, N - 1)], 0.0, p)[:2]
                   for i in range(N + 1)])
     viol = float(max(g.max(), 0.0))
     short = float(max(p[-1] - x[-1, IX], 0.0))
@@ -193,21 +216,29 @@ def fixed_T_solve(pr: Problem, T: float, N: int, u0, max_iter=300, tol=0.01):
             "corridor_violation": viol, "X_short": short, "u": u}
 
 
+def retimed(u_star, T_star, T):
+    """The minimum-time controls ``u*(t)`` in real time on the grid ``k T / N`` (held after
+    ``T*``): at ``T >= T*`` the car drives the minimum-time path and then on past the end."""
+    N = u_star.shape[0]
+    t_star, t = np.arange(N) * (T_star / N), np.arange(N) * (T / N)
+    return np.column_stack([np.interp(t, t_star, u_star[:, j]) for j in range(u_star.shape[1])])
+
+
 def bisect_fixed_T(pr: Problem, T_star: float, N: int, u_star, rel=0.01, steps=4,
                    max_iter=300, tol=0.01) -> dict:
     """The smallest fixed ``T`` at which :func:`fixed_T_solve` is feasible, by bisection in
-    ``[T* (1 - rel), T* (1 + rel)]`` (both ends checked first), warm-started from the
-    minimum-time controls ``u*(s)`` (the same grid in ``s``)."""
+    ``[T* (1 - rel), T* (1 + rel)]`` (both ends checked first), each solve warm-started from
+    the minimum-time controls in real time (:func:`retimed`)."""
     lo, hi = T_star * (1 - rel), T_star * (1 + rel)
     visits = []
-    r_hi = fixed_T_solve(pr, hi, N, u_star, max_iter, tol)
-    r_lo = fixed_T_solve(pr, lo, N, u_star, max_iter, tol)
+    r_hi = fixed_T_solve(pr, hi, N, retimed(u_star, T_star, hi), max_iter, tol)
+    r_lo = fixed_T_solve(pr, lo, N, retimed(u_star, T_star, lo), max_iter, tol)
     visits += [r_hi, r_lo]
     bracket = r_hi["feasible"] and not r_lo["feasible"]
     if bracket:
         for _ in range(steps):
             mid = 0.5 * (lo + hi)
-            r = fixed_T_solve(pr, mid, N, u_star, max_iter, tol)
+            r = fixed_T_solve(pr, mid, N, retimed(u_star, T_star, mid), max_iter, tol)
             visits.append(r)
             if r["feasible"]:
                 hi = mid
