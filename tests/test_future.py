@@ -60,14 +60,15 @@ def test_limits_of_a_straight_run(course):
 
 
 def test_the_corridor_ends_at_X_end(course):
-    """Past X_end the corridor entries are inactive (and their Jacobian rows zero); the
-    control bounds still apply; before it they are those of the lane change."""
+    """Past X_end + FADE the corridor entries are zero (and their Jacobian rows); the control
+    bounds still apply; before X_end they are those of the lane change; in between the
+    Jacobian is that of central differences (the gate is C1)."""
     from bptt.study.manoeuvres import corridor_and_bounds
     pr = mt.course_problem(course, "driver")
     p = pr.params
     x, u = pr.x0.copy(), np.array([20.0, 0.0])
     x[IY] = 3.0
-    for X, inside in ((course.X_end - 1.0, True), (course.X_end + 1.0, False)):
+    for X, inside in ((course.X_end - 1.0, True), (course.X_end + mt.FADE + 1.0, False)):
         x[IX] = X
         g, J = mt.course_constraints(x, u, 0.0, p), mt.course_constraints_jacobian(x, u, 0.0, p)
         ref = corridor_and_bounds(x, u, 0.0, p)
@@ -75,7 +76,14 @@ def test_the_corridor_ends_at_X_end(course):
         if inside:
             assert np.array_equal(g, ref) and g[0] > 0           # 3 m above the centre line
         else:
-            assert np.all(g[:2] == -1.0) and np.all(J[:2] == 0.0)
+            assert np.all(g[:2] == 0.0) and np.all(J[:2] == 0.0)
+    x[IX] = course.X_end + 0.3 * mt.FADE
+    J, h = mt.course_constraints_jacobian(x, u, 0.0, p), 1e-6
+    for j in (IX, IY):
+        e = np.zeros(x.size)
+        e[j] = h
+        fd = (mt.course_constraints(x + e, u, 0.0, p) - mt.course_constraints(x - e, u, 0.0, p)) / (2 * h)
+        assert np.max(np.abs(fd - J[:, j])) <= 1e-7 * (1 + np.max(np.abs(J[:, j])))
 
 
 def test_course_problem_refuses_a_missing_or_spurious_steering(course):

@@ -26,7 +26,8 @@ def minimum_time_study(N, max_iter, steps, configurations, log=print):
             if driver is None:
                 raise ValueError("the driver's run must come first: the actuators replay its "
                                  "front steering")
-            kw = {"delta_f": driver["delta_f"], "dt_f": driver["T"] / N}
+            # from the driver's time: zero commands reproduce the driver's run there
+            kw = {"delta_f": driver["delta_f"], "dt_f": driver["T"] / N, "T0": driver["T"]}
         r = mt.solve_minimum_time(course, name, N, max_iter=max_iter, **kw)
         wall = time.perf_counter() - t0
         if name == "driver":
@@ -51,10 +52,12 @@ def minimum_time_study(N, max_iter, steps, configurations, log=print):
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bptt.study.future", description=__doc__)
     ap.add_argument("--out", default="results", help="the store directory (default: results)")
-    ap.add_argument("--N", type=count(10), default=1800,
-                    help="steps of s in [0, 1] (1800: tau <= 3 ms for T <= 5.4 s)")
-    ap.add_argument("--max-iter", type=count(1), default=300, help="L-BFGS-B iterations per run")
-    ap.add_argument("--bisection-steps", type=count(0), default=2)
+    ap.add_argument("--N", type=count(10), default=900,
+                    help="steps of s in [0, 1] (900: tau <= 6 ms for T <= 5.4 s, which the "
+                         "vehicle's step check finds stable at 28 m/s on mu = 0.6)")
+    ap.add_argument("--max-iter", type=count(1), default=150,
+                    help="L-BFGS-B iterations per run (and per restart)")
+    ap.add_argument("--bisection-steps", type=count(0), default=1)
     ap.add_argument("--configurations", nargs="+", default=list(mt.CONFIGURATIONS),
                     choices=mt.CONFIGURATIONS)
     a = ap.parse_args(argv)

@@ -7,10 +7,10 @@ corridor ``|Y - Y_R(X)| <= Y_offset`` (44) (the super-Gaussian (42) is a functio
 the position ``X``, so the corridor does not move with time; it ends at ``X_end``). The problem on
 ``[0, T]`` is
 
-    min T + int_0^T (R_u |u|^2 + K_g g(x, u)^2 H+(g)) dt + K_b min(X(T) - X_end, 0)^2,
+    min T + int_0^T (R_u |u|^2 + K_g g(x, u)^2 H+(g)) dt + K_b (X(T) - X_end)^2,
 
 with the running cost 1 (its integral is ``T``), the corridor and control bounds as the
-penalties of eq. (8) and a one-sided final condition on ``X`` (eq. (9)); the free
+penalties of eq. (8) and a final condition on ``X`` (eq. (9)); the free
 final time enters through :func:`bptt.free_final_time` (``t = T s``) and the joint
 optimisation over the controls and ``T`` is ``bptt.minimize(..., design=[T index],
 method="l-bfgs-b")``. The car coasts (no drive torque, as the paper's car), so the
@@ -39,9 +39,9 @@ from ..case import record
 from ..manoeuvres import DoubleLaneChange, corridor_and_bounds, corridor_and_bounds_jacobian
 from ..manoeuvres.lane_change import M_RU0, M_RU1
 
-__all__ = ["Course", "unit_cost", "unit_cost_gradient", "reach_end", "course_problem",
+__all__ = ["Course", "unit_cost", "unit_cost_gradient", "reach_end", "at_end", "course_problem",
            "solve_minimum_time", "fixed_T_solve", "bisect_fixed_T", "retimed", "limits",
-           "course_constraints", "course_constraints_jacobian",
+           "course_constraints", "course_constraints_jacobian", "FADE",
            "CONFIGURATIONS"]
 
 #: the configurations of the study: the driver alone, then the actuators
@@ -68,6 +68,17 @@ def unit_cost_gradient(x, u, t, p):
 
 
 @njit(cache=True)
+def at_end(x, p):
+    """Final condition ``X(T) - X_end = 0`` of the minimum-time problem (two-sided and smooth:
+    a car that coasts never gains by reaching further, and the penalty in ``T`` is then a
+    parabola rather than a kink, which L-BFGS-B's line search needs); ``X_end`` is the last
+    entry of ``p``."""
+    b = np.empty(1)
+    b[0] = x[IX] - p[p.size - 1]
+    return b
+
+
+@njit(cache=True)
 def reach_end(x, p):
     """One-sided final condition ``min(X(T) - X_end, 0) = 0`` (C1 as a squared penalty);
     ``X_end`` is the last entry of ``p`` (before ``T`` of the time-scaled problem)."""
@@ -76,14 +87,31 @@ def reach_end(x, p):
     return b
 
 
+#: length over which the corridor fades out past X_end, m (a C1 gate: no jump in J as the
+#: last grid point crosses the end)
+FADE = 2.0
+
+
+@njit(cache=True)
+def _gate(X, X_end):
+    # 1 before X_end, 0 after X_end + FADE, a cubic smoothstep in between; and its derivative
+    z = (X - X_end) / FADE
+    if z <= 0.0:
+        return 1.0, 0.0
+    if z >= 1.0:
+        return 0.0, 0.0
+    return 1.0 - z * z * (3.0 - 2.0 * z), -6.0 * z * (1.0 - z) / FADE
+
+
 @njit(cache=True)
 def course_constraints(x, u, t, p):
-    """Corridor (44) and control bounds (:func:`corridor_and_bounds`) up to ``X_end``; past the
-    end of the course the corridor no longer applies (its two entries inactive, -1)."""
+    """Corridor (44) and control bounds (:func:`corridor_and_bounds`); the corridor entries
+    are multiplied by a C1 gate that fades them out over ``FADE`` metres past ``X_end``
+    (the course ends there; ``H+(w g) = H+(g)`` for ``w > 0``)."""
     g = corridor_and_bounds(x, u, t, p)
-    if x[IX] > p[p.size - 1]:
-        g[0] = -1.0
-        g[1] = -1.0
+    w = _gate(x[IX], p[p.size - 1])[0]
+    g[0] *= w
+    g[1] *= w
     return g
 
 
@@ -91,9 +119,11 @@ def course_constraints(x, u, t, p):
 def course_constraints_jacobian(x, u, t, p):
     """``[dg/dx, dg/du]`` of :func:`course_constraints`."""
     J = corridor_and_bounds_jacobian(x, u, t, p)
-    if x[IX] > p[p.size - 1]:
-        J[0, :] = 0.0
-        J[1, :] = 0.0
+    g = corridor_and_bounds(x, u, t, p)
+    w, dw = _gate(x[IX], p[p.size - 1])
+    for j in range(2):
+        J[j, :] *= w
+        J[j, IX] += g[j] * dw
     return J
 
 
@@ -121,9 +151,13 @@ class Course:
 
 
 def course_problem(course: Course, actuators: str, delta_f=None, dt_f=None,
-                   tf: float = 6.0) -> Problem:
+                   tf: float = 6.0, end: str = "reach") -> Problem:
     """The fixed-``tf`` problem of the course for ``actuators``; ``delta_f`` (rad samples
-    on the grid ``k dt_f``) is the replayed front steering of a car with actuators."""
+    on the grid ``k dt_f``) is the replayed front steering of a car with actuators;
+    ``end``: ``"reach"`` (:func:`reach_end`, ``X(T) >= X_end``, the fixed-``T`` check) or
+    ``"at"`` (:func:`at_end`, the minimum-time problem)."""
+    if end not in ("reach", "at"):
+        raise ValueError(f"end must be 'reach' or 'at', got {end!r}")
     if (delta_f is None) != (actuators == "driver"):
         raise ValueError("delta_f must be None for the driver and the replayed front steering "
                          f"(rad samples) for a car with actuators, got {actuators!r}")
@@ -139,7 +173,8 @@ def course_problem(course: Course, actuators: str, delta_f=None, dt_f=None,
                    running_cost=unit_cost, running_cost_gradient=unit_cost_gradient,
                    inequality=course_constraints, inequality_jacobian=course_constraints_jacobian,
                    inequality_weight=w,
-                   final=reach_end, final_weight=course.end_weight, params=p,
+                   final=reach_end if end == "reach" else at_end,
+                   final_weight=course.end_weight, params=p,
                    dynamics_jacobian=jac10)
 
 
@@ -182,8 +217,9 @@ def limits(course: Course, actuators, x, u, t, p) -> dict:
 
 def solve_minimum_time(course: Course, actuators: str, N: int, T_bounds=(4.3, 5.4), T0=5.0,
                        delta_f=None, dt_f=None, u0=None, max_iter=400) -> dict:
-    """Controls and ``T`` jointly (L-BFGS-B with the bounds of ``T``): the minimum time."""
-    pr = course_problem(course, actuators, delta_f, dt_f)
+    """Controls and ``T`` jointly (L-BFGS-B with the bounds of ``T``): the minimum time.
+    ``"problem"`` of the result is the fixed-``T`` problem of the check (``end="reach"``)."""
+    pr = course_problem(course, actuators, delta_f, dt_f, end="at")
     ft = free_final_time(pr, tuple(T_bounds), T0)
     disc = discretize(ft, N, jacobian="analytic")
     iT = pr.params.size
@@ -193,7 +229,8 @@ def solve_minimum_time(course: Course, actuators: str, N: int, T_bounds=(4.3, 5.
     t = T * disc.t
     return {"T": T, "cost": float(res.cost), "status": str(res.status),
             "iterations": int(sum(r.n_iter for r in runs)), "u": res.u, "x": res.states,
-            "t": t, "params": pr.params, "dJdT": _dJdT(disc, res), "problem": pr,
+            "t": t, "params": pr.params, "dJdT": _dJdT(disc, res),
+            "problem": course_problem(course, actuators, delta_f, dt_f),
             "limits": limits(course, actuators, res.states, res.u, t, pr.params)}
 
 
