@@ -216,7 +216,7 @@ def limits(course: Course, actuators, x, u, t, p) -> dict:
 
 
 def solve_minimum_time(course: Course, actuators: str, N: int, T_bounds=(4.3, 5.4), T0=5.0,
-                       delta_f=None, dt_f=None, u0=None, max_iter=400) -> dict:
+                       delta_f=None, dt_f=None, u0=None, max_iter=400, restarts=2) -> dict:
     """Controls and ``T`` jointly (L-BFGS-B with the bounds of ``T``): the minimum time.
     ``"problem"`` of the result is the fixed-``T`` problem of the check (``end="reach"``)."""
     pr = course_problem(course, actuators, delta_f, dt_f, end="at")
@@ -224,7 +224,8 @@ def solve_minimum_time(course: Course, actuators: str, N: int, T_bounds=(4.3, 5.
     disc = discretize(ft, N, jacobian="analytic")
     iT = pr.params.size
     u0 = np.zeros((N, vehicle.actuators.WIDTH)) if u0 is None else u0
-    res, runs = _solve(disc, u0, max_iter, design=[iT], bounds=tuple(T_bounds))
+    res, runs = _solve(disc, u0, max_iter, design=[iT], bounds=tuple(T_bounds),
+                       restarts=restarts)
     T = float(res.design[0])
     t = T * disc.t
     return {"T": T, "cost": float(res.cost), "status": str(res.status),
