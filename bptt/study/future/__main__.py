@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from .. import store
+from .. import interrupt, store
 from ..cli import count, output_dir
 from . import minimum_time as mt
 
@@ -67,11 +67,13 @@ def main(argv=None):
         ap.error("argument --configurations: the driver must be included (the actuators "
                  "replay its front steering)")
     t0 = time.perf_counter()
-    res, arrays = minimum_time_study(a.N, a.max_iter, a.bisection_steps, confs)
-    doc = {"minimum_time": res, "wall_s": time.perf_counter() - t0,
-           "settings": {"N": a.N, "max_iter": a.max_iter, "bisection_steps": a.bisection_steps}}
-    st = store.Store(a.out, create=True)
-    st.commit({JSON: store.json_bytes(doc), NPZ: store.npz_bytes(arrays)})
+    with interrupt.sticky():    # a Ctrl-C that numba swallows still stops the run
+        res, arrays = minimum_time_study(a.N, a.max_iter, a.bisection_steps, confs)
+        doc = {"minimum_time": res, "wall_s": time.perf_counter() - t0,
+               "settings": {"N": a.N, "max_iter": a.max_iter,
+                            "bisection_steps": a.bisection_steps}}
+        st = store.Store(a.out, create=True)
+        st.commit({JSON: store.json_bytes(doc), NPZ: store.npz_bytes(arrays)})
     print(f"wrote {JSON} and {NPZ} to {st.path} ({doc['wall_s']:.0f} s)")
     return 0
 
