@@ -32,7 +32,7 @@ from ..case import (CASES, MANOEUVRE, N, OPTIMISED, TAU, TF, Setting, build, pas
 from .claims import convergence_summary, corridor_metrics, metrics
 
 __all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "steer_rate",
-           "adams_order_accuracy", "lq_benchmark", "main"]
+           "adams_order_accuracy", "adams_order_sweep", "lq_benchmark", "main"]
 
 
 def _finite_check(rec, name):
@@ -318,14 +318,101 @@ def lq_benchmark():
                                [[0.2]], np.diag([2.0, 1.0]), x0=[1.0, -0.5], tf=1.0)
 
 
+#: the stated convergence test of every optimum of the order study (L-BFGS-B): the relative
+#: gradient norm |g| <= ORDER_GTOL |g0|, or a best cost that fell by at most ORDER_FTOL |J|
+#: over the last ORDER_WINDOW iterations
+ORDER_GTOL, ORDER_FTOL, ORDER_WINDOW, ORDER_MAX_ITER = 1e-9, 1e-13, 40, 3000
+#: an error is reported only if it exceeds this many times the run's optimisation error
+ORDER_MARGIN = 10.0
+
+
+def _opt_error(r):
+    """Optimisation error of a converged run, as the package's windowed test sees it: the
+    fall of the best cost over the last ``ORDER_WINDOW`` iterations (whole run if shorter),
+    with a floor of 1e-15 |J| (rounding)."""
+    best = np.minimum.accumulate(np.asarray(r.history["cost"], float))
+    fall = float(best[-min(ORDER_WINDOW, best.size - 1) - 1] - best[-1]) if best.size > 1 else 0.0
+    return max(fall, 1e-15 * abs(float(r.cost)))
+
+
 def _order_run(problem, N, k, rule, u0, jacobian):
-    """L-BFGS-B on one discrete problem; ``None`` for the result if it ran away (non-finite)."""
+    """L-BFGS-B on one discrete problem, stopped by the stated test (``ORDER_GTOL``, or
+    ``ORDER_FTOL`` over ``ORDER_WINDOW``); ``None`` if it ran away (non-finite)."""
     d = discretize(problem, N, order=k, jacobian=jacobian, cost_rule=rule)
     try:
         with np.errstate(over="ignore", invalid="ignore"):   # runaways are expected (k >= 4)
-            return minimize(d, u0, method="l-bfgs-b", max_iter=500)
+            return minimize(d, u0, method="l-bfgs-b", max_iter=ORDER_MAX_ITER, gtol=ORDER_GTOL,
+                            ftol=ORDER_FTOL, window=ORDER_WINDOW)
     except NonFiniteError:
         return None
+
+
+def _prolong(u, N):
+    """A coarse optimum as the start on the finer grid: each sample repeated (held control)."""
+    if u is None or N % u.shape[0]:
+        return None
+    return np.repeat(u, N // u.shape[0], axis=0)
+
+
+def _order_entry(a, k, r, bounded, value, extra=None):
+    """Record run ``r`` of order ``k`` in ``a``: its status, and its error ``value`` only if
+    the optimum is ``bounded``, converged and its error exceeds ``ORDER_MARGIN`` times the
+    optimisation error (else listed under ``not_converged`` with that status)."""
+    key = str(k)
+    a["messages"][key] = r.message if r is not None else "non-finite cost"
+    a["status"][key] = str(r.status) if r is not None else "non_finite"
+    if not bounded:
+        a["unbounded"].append(k)
+        return
+    oe = _opt_error(r)
+    a["opt_error"][key] = oe
+    if extra is not None:
+        extra[0][key] = extra[1]
+    if r.status == "converged" and value > ORDER_MARGIN * oe:
+        a["error"][key] = value
+    else:
+        a["not_converged"].append(k)
+
+
+def _accuracy(orders, N_lq, N_pr, rules, starts=None):
+    """One level of the order study; ``(results, optimal controls)``, the controls keyed
+    ``(rule, problem, k)`` for bounded optima, as warm starts for a finer level."""
+    from ... import examples as ex
+    lq = lq_benchmark()
+    J_lq = ex.lq_continuous_optimum(lq)
+    pr = ex.parallel_reactions(weight=1e3)
+    starts = starts or {}
+    out, controls = {}, {}
+    for rule in rules:
+        res = {"lq": {"tau": 1.0 / N_lq, "J_exact": J_lq, "error": {}, "unbounded": [],
+                      "not_converged": [], "opt_error": {}, "status": {}, "messages": {}},
+               "parallel_reactions": {"tau": 1.0 / N_pr, "J_exact": ex.PARALLEL_REACTIONS_J,
+                                      "error": {}, "unbounded": [], "not_converged": [],
+                                      "opt_error": {}, "status": {}, "messages": {},
+                                      "penalty": {}}}
+        for k in orders:
+            u0 = _prolong(starts.get((rule, "lq", k)), N_lq)
+            r = _order_run(lq, N_lq, k, rule, np.zeros((N_lq, 1)) if u0 is None else u0,
+                           "analytic")
+            ok = r is not None and r.status != "diverged" and r.cost >= 0.0
+            _order_entry(res["lq"], k, r, ok, abs(r.cost - J_lq) if ok else np.nan)
+            if ok:
+                controls[rule, "lq", k] = r.u
+            u0 = _prolong(starts.get((rule, "parallel_reactions", k)), N_pr)
+            r = _order_run(pr, N_pr, k, rule, np.ones((N_pr, 1)) if u0 is None else u0,
+                           "central")
+            x2 = float(r.states[-1, 1]) if r is not None else np.nan
+            pen = float(r.cost + x2) if r is not None else np.nan
+            # a negative penalty integral is a reward from negative weights: no optimum
+            ok = (r is not None and r.status != "diverged" and 0.0 <= x2 <= 1.0
+                  and pen >= -1e-9)
+            a = res["parallel_reactions"]
+            _order_entry(a, k, r, ok, abs(-x2 - ex.PARALLEL_REACTIONS_J) if ok else np.nan,
+                         (a["penalty"], pen))
+            if ok:
+                controls[rule, "parallel_reactions", k] = r.u
+        out[rule] = res
+    return out, controls
 
 
 def adams_order_accuracy(orders=(1, 2, 3, 4, 5, 6), N_lq=50, N_pr=100, rules=("adams", "gregory")):
@@ -334,44 +421,39 @@ def adams_order_accuracy(orders=(1, 2, 3, 4, 5, 6), N_lq=50, N_pr=100, rules=("a
     LQ (smooth optimum; continuous J* from the Riccati ODE) at ``tau = 1/N_lq``
     and parallel reactions (J* = -0.573545, bound as a penalty of weight 1e3)
     at ``tau = 1/N_pr``; each discrete problem is solved by L-BFGS-B with the
-    exact gradient, for each cost rule of :func:`bptt.discretize` (``"adams"``:
-    the paper's cost state, eq. (15); ``"gregory"``: non-negative weights).
-    Returns ``{rule: {"lq": ..., "parallel_reactions": ...}}``; an order whose
-    optimum is physically impossible (negative LQ cost, a yield outside [0, 1],
-    a negative penalty integral, a run that overflowed) is listed as
-    ``unbounded`` instead of given an error.
+    exact gradient of eq. (15)'s discrete map, for each cost rule of
+    :func:`bptt.discretize` (``"adams"``: the paper's cost state, eq. (15);
+    ``"gregory"``: non-negative weights), until the stated test holds
+    (``ORDER_GTOL``, or ``ORDER_FTOL`` over ``ORDER_WINDOW``). Each run starts
+    cold (u = 0, resp. 1); :func:`adams_order_sweep` warm-starts instead.
+    Returns ``{rule: {"lq": ..., "parallel_reactions": ...}}`` with, per order
+    ``k``, ``status``, ``opt_error`` (fall of the best cost over the last window)
+    and ``error`` only where the run converged and its error exceeds
+    ``ORDER_MARGIN`` times ``opt_error`` (else ``k`` is in ``not_converged``);
+    an order whose optimum is physically impossible (negative LQ cost, a yield
+    outside [0, 1], a negative penalty integral, a run that overflowed or
+    diverged) is listed as ``unbounded`` instead.
     """
-    from ... import examples as ex
-    lq = lq_benchmark()
-    J_lq = ex.lq_continuous_optimum(lq)
-    pr = ex.parallel_reactions(weight=1e3)
-    out = {}
-    for rule in rules:
-        res = {"lq": {"tau": 1.0 / N_lq, "J_exact": J_lq, "error": {}, "unbounded": [],
-                      "messages": {}},
-               "parallel_reactions": {"tau": 1.0 / N_pr, "J_exact": ex.PARALLEL_REACTIONS_J,
-                                      "error": {}, "unbounded": [], "messages": {},
-                                      "penalty": {}}}
-        for k in orders:
-            a, key = res["lq"], str(k)
-            r = _order_run(lq, N_lq, k, rule, np.zeros((N_lq, 1)), "analytic")
-            a["messages"][key] = r.message if r is not None else "non-finite cost"
-            if r is not None and r.cost >= 0.0:
-                a["error"][key] = abs(r.cost - J_lq)
-            else:
-                a["unbounded"].append(k)
-            a = res["parallel_reactions"]
-            r = _order_run(pr, N_pr, k, rule, np.ones((N_pr, 1)), "central")
-            a["messages"][key] = r.message if r is not None else "non-finite cost"
-            x2 = float(r.states[-1, 1]) if r is not None else np.nan
-            pen = float(r.cost + x2) if r is not None else np.nan
-            # a negative penalty integral is a reward from negative weights: no optimum
-            if r is not None and 0.0 <= x2 <= 1.0 and pen >= -1e-9:
-                a["penalty"][key] = pen
-                a["error"][key] = abs(-x2 - ex.PARALLEL_REACTIONS_J)
-            else:
-                a["unbounded"].append(k)
-        out[rule] = res
+    return _accuracy(tuple(orders), N_lq, N_pr, tuple(rules))[0]
+
+
+def adams_order_sweep(N_lq=(25, 50, 100, 200), pr_factor=2, orders=(1, 2, 3, 4, 5, 6),
+                      rules=("adams", "gregory")):
+    """:func:`adams_order_accuracy` at ``N_lq`` (each a multiple of the one before) and
+    ``N_pr = pr_factor N_lq``; ``{N_lq: result}``. Every order starts from the previous
+    grid's optimum of the same order, rule and problem, held over the finer steps (cold
+    where there is none, e.g. after an unbounded order, so a runaway is found as from a
+    cold start)."""
+    Ns = [int(n) for n in N_lq]
+    if not Ns or any(b % a for a, b in zip(Ns, Ns[1:])) or any(n < 6 for n in Ns):
+        raise ValueError(f"N_lq must be increasing integers >= 6, each a multiple of the one "
+                         f"before, got {N_lq!r}")
+    if isinstance(pr_factor, bool) or not isinstance(pr_factor, (int, np.integer)) \
+            or pr_factor < 1:
+        raise ValueError(f"pr_factor must be a positive integer, got {pr_factor!r}")
+    out, starts = {}, None
+    for N in Ns:
+        out[N], starts = _accuracy(tuple(orders), N, pr_factor * N, tuple(rules), starts)
     return out
 
 
