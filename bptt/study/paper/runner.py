@@ -21,8 +21,10 @@ import argparse
 import time
 
 import numpy as np
+from numba import njit
 
 from ...discrete import NonFiniteError, discretize
+from ...problem import Problem
 from ...optimize import minimize
 from .. import interrupt, store
 from ..cli import count, nonnegative, output_dir
@@ -32,7 +34,7 @@ from ..case import (CASES, MANOEUVRE, N, OPTIMISED, TAU, TF, Setting, build, pas
 from .claims import convergence_summary, corridor_metrics, metrics
 
 __all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "steer_rate",
-           "adams_order_accuracy", "adams_order_sweep", "lq_benchmark", "main"]
+           "adams_order_accuracy", "adams_order_sweep", "lq_benchmark", "pr_benchmark", "update_adams_order", "main"]
 
 
 def _finite_check(rec, name):
@@ -327,12 +329,43 @@ ORDER_MARGIN = 10.0
 
 
 def _opt_error(r):
-    """Optimisation error of a converged run, as the package's windowed test sees it: the
-    fall of the best cost over the last ``ORDER_WINDOW`` iterations (whole run if shorter),
-    with a floor of 1e-15 |J| (rounding)."""
+    """Optimisation error of a run: the fall of its best cost over its last ``m`` iterations,
+    ``m = min(ORDER_WINDOW, max(1, n // 4))`` of ``n`` (the window of the stated test, or the
+    last quarter of a short run that met the gradient test), at least 1e-15 |J| (rounding)."""
     best = np.minimum.accumulate(np.asarray(r.history["cost"], float))
-    fall = float(best[-min(ORDER_WINDOW, best.size - 1) - 1] - best[-1]) if best.size > 1 else 0.0
+    m = min(ORDER_WINDOW, max(1, (best.size - 1) // 4))
+    fall = float(best[-m - 1] - best[-1]) if best.size > 1 else 0.0
     return max(fall, 1e-15 * abs(float(r.cost)))
+
+
+@njit(cache=True)
+def _pr_jacobian(x, u, t, p):
+    # d/d(x1, x2, u) of the parallel reactions' dynamics (bptt.examples.parallel_reactions)
+    out = np.zeros((2, 3))
+    out[0, 0] = -(u[0] + 0.5 * u[0] * u[0])
+    out[0, 2] = -(1.0 + u[0]) * x[0]
+    out[1, 0] = u[0]
+    out[1, 2] = x[0]
+    return out
+
+
+@njit(cache=True)
+def _box_jacobian(x, u, t, p):
+    out = np.zeros((2, 3))
+    out[0, 2] = 1.0
+    out[1, 2] = -1.0
+    return out
+
+
+def pr_benchmark(weight=1e3):
+    """The parallel reactions of :func:`bptt.examples.parallel_reactions` (bound 0 <= u <= 5
+    as the penalty of eq. (8)) with their exact Jacobians, so that the BPTT gradient of
+    eqs. (28)-(36) carries no finite-difference error."""
+    from ... import examples as ex
+    base = ex.parallel_reactions(weight=weight)
+    return Problem(base.dynamics, base.x0, base.tf, 1, terminal_cost=base.terminal_cost,
+                   inequality=base.inequality, inequality_weight=weight, params=base.params,
+                   dynamics_jacobian=_pr_jacobian, inequality_jacobian=_box_jacobian)
 
 
 def _order_run(problem, N, k, rule, u0, jacobian):
@@ -361,6 +394,7 @@ def _order_entry(a, k, r, bounded, value, extra=None):
     key = str(k)
     a["messages"][key] = r.message if r is not None else "non-finite cost"
     a["status"][key] = str(r.status) if r is not None else "non_finite"
+    a["iterations"][key] = int(r.n_iter) if r is not None else 0
     if not bounded:
         a["unbounded"].append(k)
         return
@@ -380,15 +414,17 @@ def _accuracy(orders, N_lq, N_pr, rules, starts=None):
     from ... import examples as ex
     lq = lq_benchmark()
     J_lq = ex.lq_continuous_optimum(lq)
-    pr = ex.parallel_reactions(weight=1e3)
+    pr = pr_benchmark()
     starts = starts or {}
     out, controls = {}, {}
     for rule in rules:
         res = {"lq": {"tau": 1.0 / N_lq, "J_exact": J_lq, "error": {}, "unbounded": [],
-                      "not_converged": [], "opt_error": {}, "status": {}, "messages": {}},
+                      "not_converged": [], "opt_error": {}, "status": {}, "iterations": {},
+                      "messages": {}},
                "parallel_reactions": {"tau": 1.0 / N_pr, "J_exact": ex.PARALLEL_REACTIONS_J,
                                       "error": {}, "unbounded": [], "not_converged": [],
-                                      "opt_error": {}, "status": {}, "messages": {},
+                                      "opt_error": {}, "status": {}, "iterations": {},
+                                      "messages": {},
                                       "penalty": {}}}
         for k in orders:
             u0 = _prolong(starts.get((rule, "lq", k)), N_lq)
@@ -400,7 +436,7 @@ def _accuracy(orders, N_lq, N_pr, rules, starts=None):
                 controls[rule, "lq", k] = r.u
             u0 = _prolong(starts.get((rule, "parallel_reactions", k)), N_pr)
             r = _order_run(pr, N_pr, k, rule, np.ones((N_pr, 1)) if u0 is None else u0,
-                           "central")
+                           "analytic")
             x2 = float(r.states[-1, 1]) if r is not None else np.nan
             pen = float(r.cost + x2) if r is not None else np.nan
             # a negative penalty integral is a reward from negative weights: no optimum
@@ -457,6 +493,16 @@ def adams_order_sweep(N_lq=(25, 50, 100, 200), pr_factor=2, orders=(1, 2, 3, 4, 
     return out
 
 
+def update_adams_order(out="results"):
+    """Recompute only the ``"adams_order"`` entry (claim 7, :func:`adams_order_accuracy`
+    with its defaults) of ``results.json`` in the store ``out``, committed atomically."""
+    st = store.open_store(out)
+    results = st.read_json("results.json")
+    results["adams_order"] = adams_order_accuracy()
+    st.commit({"results.json": store.json_bytes(results)})
+    return results["adams_order"]
+
+
 def load(out="results"):
     """``(results, records)`` written by :func:`run`; records keyed by case name
     (:func:`bptt.study.store.load`)."""
@@ -478,7 +524,12 @@ def main(argv=None):
                     help="converged runs: at most this many L-BFGS-B iterations")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    ap.add_argument("--adams-order-only", action="store_true",
+                    help="recompute only the Adams-order study (claim 7) of an existing --out")
     a = ap.parse_args(argv)
+    if a.adams_order_only:
+        update_adams_order(a.out)
+        return
     output_dir(ap, a.out)
     with interrupt.sticky():    # a Ctrl-C that numba swallows still stops the run
         run(a.out, a.iterations, a.gd_iterations, a.beta_max, a.ftol, a.window, a.max_converge,
