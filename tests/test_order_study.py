@@ -10,7 +10,7 @@ from bptt import examples
 from bptt.study.book import quadratic_hessian
 from bptt.study.paper import runner
 
-N_LQ = 16          # the smallest step count on which every order of both cost rules is defined
+N_LQ = 24          # every order of both cost rules is defined from N = 22 on
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +20,7 @@ def cold():
 
 @pytest.fixture(scope="module")
 def warm():
-    return runner.adams_order_sweep((8, N_LQ), orders=(1, 2, 3, 4), rules=("adams",))[N_LQ]
+    return runner.adams_order_sweep((12, N_LQ), orders=(1, 2, 3, 4), rules=("adams",))[N_LQ]
 
 
 def test_every_reported_lq_optimum_is_the_exact_discrete_one(cold):
