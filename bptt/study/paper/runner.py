@@ -324,6 +324,8 @@ def lq_benchmark():
 #: gradient norm |g| <= ORDER_GTOL |g0|, or a best cost that fell by at most ORDER_FTOL |J|
 #: over the last ORDER_WINDOW iterations
 ORDER_GTOL, ORDER_FTOL, ORDER_WINDOW, ORDER_MAX_ITER = 1e-9, 1e-13, 40, 3000
+#: restarts of a run whose line search failed before the test held
+ORDER_RESTARTS = 3
 #: an error is reported only if it exceeds this many times the run's optimisation error
 ORDER_MARGIN = 10.0
 
@@ -374,8 +376,19 @@ def _order_run(problem, N, k, rule, u0, jacobian):
     d = discretize(problem, N, order=k, jacobian=jacobian, cost_rule=rule)
     try:
         with np.errstate(over="ignore", invalid="ignore"):   # runaways are expected (k >= 4)
-            return minimize(d, u0, method="l-bfgs-b", max_iter=ORDER_MAX_ITER, gtol=ORDER_GTOL,
-                            ftol=ORDER_FTOL, window=ORDER_WINDOW)
+            r = minimize(d, u0, method="l-bfgs-b", max_iter=ORDER_MAX_ITER, gtol=ORDER_GTOL,
+                         ftol=ORDER_FTOL, window=ORDER_WINDOW)
+            # a failed line search far from the test: restart from the best iterate with a
+            # fresh quasi-Newton memory, while that still lowers the cost
+            for _ in range(ORDER_RESTARTS):
+                if r.status != "no_progress":
+                    break
+                r2 = minimize(d, r.u, method="l-bfgs-b", max_iter=ORDER_MAX_ITER,
+                              gtol=ORDER_GTOL, ftol=ORDER_FTOL, window=ORDER_WINDOW)
+                if not r2.cost < r.cost and r2.status == "no_progress":
+                    break
+                r = r2
+            return r
     except NonFiniteError:
         return None
 
