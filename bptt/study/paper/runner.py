@@ -18,6 +18,7 @@ choices are documented in :class:`bptt.study.manoeuvres.DoubleLaneChange`.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -34,7 +35,8 @@ from ..case import (CASES, MANOEUVRE, N, OPTIMISED, TAU, TF, Setting, build, pas
 from .claims import convergence_summary, corridor_metrics, metrics
 
 __all__ = ["run_case", "run", "load", "last_drop", "add_best_known", "steer_rate",
-           "adams_order_accuracy", "adams_order_sweep", "lq_benchmark", "pr_benchmark", "update_adams_order", "main"]
+           "adams_order_accuracy", "adams_order_sweep", "lq_benchmark", "pr_benchmark", "update_adams_order",
+           "update_adams_order_sweep", "SWEEP_FILE", "main"]
 
 
 def _finite_check(rec, name):
@@ -516,6 +518,24 @@ def update_adams_order(out="results"):
     return results["adams_order"]
 
 
+SWEEP_FILE = "adams_order_sweep.json"
+
+
+def update_adams_order_sweep(out="results", N_lq=(25, 50, 100, 200), pr_factor=2,
+                             orders=(1, 2, 3, 4, 5, 6), rules=("adams", "gregory")):
+    """Run :func:`adams_order_sweep` and commit it to the store ``out`` as
+    :data:`SWEEP_FILE`: ``{"N_lq": [...], "pr_factor": ..., "orders": [...], "rules": [...],
+    "sweep": {str(N_lq): result}}``, written atomically with its checksum."""
+    sweep = adams_order_sweep(N_lq, pr_factor, orders, rules)
+    st = store.open_store(out)
+    doc = {"N_lq": [int(n) for n in N_lq], "pr_factor": int(pr_factor),
+           "orders": [int(k) for k in orders], "rules": list(rules),
+           "command": "python -m bptt.paper --adams-order-sweep --out " + os.fspath(out),
+           "sweep": {str(N): r for N, r in sweep.items()}}
+    st.commit({SWEEP_FILE: store.json_bytes(doc)})
+    return doc
+
+
 def load(out="results"):
     """``(results, records)`` written by :func:`run`; records keyed by case name
     (:func:`bptt.study.store.load`)."""
@@ -539,9 +559,16 @@ def main(argv=None):
     ap.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     ap.add_argument("--adams-order-only", action="store_true",
                     help="recompute only the Adams-order study (claim 7) of an existing --out")
+    ap.add_argument("--adams-order-sweep", action="store_true",
+                    help="run only the Adams-order sweep (N_lq = 25..200, both cost rules, "
+                         "k = 1..6) into SWEEP_FILE of an existing --out")
     a = ap.parse_args(argv)
-    if a.adams_order_only:
-        update_adams_order(a.out)
+    if a.adams_order_only or a.adams_order_sweep:
+        with interrupt.sticky():
+            if a.adams_order_only:
+                update_adams_order(a.out)
+            if a.adams_order_sweep:
+                update_adams_order_sweep(a.out)
         return
     output_dir(ap, a.out)
     with interrupt.sticky():    # a Ctrl-C that numba swallows still stops the run
