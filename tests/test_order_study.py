@@ -80,3 +80,54 @@ def test_the_sweep_rejects_grids_that_do_not_nest():
         runner.adams_order_sweep((16, 24))
     with pytest.raises(ValueError, match="pr_factor"):
         runner.adams_order_sweep((16,), pr_factor=0)
+
+
+@pytest.fixture(scope="module")
+def stored():
+    """The stored sweep of chapter 4 (``python -m bptt.paper --adams-order-sweep``), its
+    checksum verified by the store."""
+    from pathlib import Path
+    from bptt.study import store
+    return store.read_json(Path(__file__).resolve().parent.parent / "results", runner.SWEEP_FILE)
+
+
+def test_the_stored_sweep_is_consistent_with_itself(stored):
+    """Every grid of the stored sweep lists every order once (an error, unbounded or not
+    converged); every tabulated error is a converged optimum above ORDER_MARGIN (10) times
+    its optimisation error; the paper's rule is unbounded for k >= 4 on both problems."""
+    assert runner.ORDER_MARGIN >= 10
+    Ns = stored["N_lq"]
+    assert sorted(int(n) for n in stored["sweep"]) == Ns and len(Ns) >= 2
+    orders = {str(k) for k in stored["orders"]}
+    for N in Ns:
+        res = stored["sweep"][str(N)]
+        assert sorted(res) == sorted(stored["rules"]) and "adams" in res
+        for rule in res:
+            for key, n_steps in (("lq", N), ("parallel_reactions", stored["pr_factor"] * N)):
+                a = res[rule][key]
+                assert a["tau"] == pytest.approx(1.0 / n_steps, rel=1e-12), (N, rule, key)
+                listed = list(a["error"]) + [str(k) for k in a["unbounded"] + a["not_converged"]]
+                assert sorted(listed) == sorted(orders) == sorted(a["status"]), (N, rule, key)
+                for k, err in a["error"].items():
+                    assert a["status"][k] == "converged", (N, rule, key, k)
+                    assert np.isfinite(err) and err > runner.ORDER_MARGIN * a["opt_error"][k], \
+                        (N, rule, key, k)
+        for key in ("lq", "parallel_reactions"):
+            assert {4, 5, 6} <= set(res["adams"][key]["unbounded"]), (N, key)
+
+
+def test_the_stored_lq_errors_are_those_of_the_exact_discrete_optima(stored):
+    """On the finest and coarsest stored grids, each tabulated LQ error against the exact
+    discrete optimum (H u = -g0, an independent reference), to twice the stated
+    optimisation error."""
+    lq = runner.lq_benchmark()
+    J_star = examples.lq_continuous_optimum(lq)
+    for N in (stored["N_lq"][0], stored["N_lq"][-1]):
+        for rule, res in stored["sweep"][str(N)].items():
+            a = res["lq"]
+            for key, err in a["error"].items():
+                d = bptt.discretize(lq, N, int(key), jacobian="analytic", cost_rule=rule)
+                H, g0 = quadratic_hessian(d)
+                J_N = d.cost(np.linalg.solve(H, -g0)[:, None])
+                assert abs(err - abs(J_N - J_star)) <= 2 * a["opt_error"][key] + 1e-12 * J_N, \
+                    (N, rule, key)
