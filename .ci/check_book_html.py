@@ -17,6 +17,7 @@ Prints the number of HTML tables per chapter page.
 Standard library plus the package (for the claim count).
 """
 import importlib
+import inspect
 import json
 import re
 import sys
@@ -175,6 +176,10 @@ def package_claims():
             load = getattr(importlib.import_module(name.rsplit(".claims", 1)[0]), "load", None)
             if load is not None:             # the trajectories too, as chapter 7 passes them
                 results, records = load(ROOT / "results")
+                runs = ROOT / "results" / "claims.json"     # the runs behind claims 8-11
+                if runs.exists() and "claim_runs" in inspect.signature(fn).parameters:
+                    return (fn(results, records, json.loads(runs.read_text(encoding="utf-8"))),
+                            f"{name}.{attr}")
                 return fn(results, records), f"{name}.{attr}"
             results = json.loads((ROOT / "results" / "results.json").read_text(encoding="utf-8"))
             return fn(results), f"{name}.{attr}"
