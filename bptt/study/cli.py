@@ -10,7 +10,7 @@ import numpy as np
 
 from . import store
 
-__all__ = ["count", "nonnegative", "output_dir"]
+__all__ = ["count", "nonnegative", "names", "output_dir"]
 
 
 def count(lo):
@@ -23,6 +23,19 @@ def count(lo):
         if v < lo:
             raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {v}")
         return v
+    return parse
+
+
+def names(choices, what):
+    """An argparse type: a comma-separated, non-empty list of some of ``choices``; an
+    unknown entry is one line naming it and the choices (``what``: "case name", "part")."""
+    def parse(text):
+        got = [n.strip() for n in text.split(",") if n.strip()]
+        bad = [n for n in got if n not in choices]
+        if bad or not got:
+            raise argparse.ArgumentTypeError(f"unknown {what}(s) {', '.join(bad) or repr(text)}; "
+                                             f"expected some of {', '.join(choices)}")
+        return got
     return parse
 
 

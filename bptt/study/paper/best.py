@@ -28,7 +28,7 @@ from ...controls import coarse_to_fine
 from ...optimize import minimize
 from .. import interrupt, store
 from ..case import CASES, MANOEUVRE, N, OPTIMISED, TAU, Setting, build, record
-from ..cli import count, output_dir
+from ..cli import count, names, output_dir
 from .claims import metrics
 from .runner import add_best_known, steer_rate
 
@@ -223,15 +223,6 @@ def formulation_study(out="results", iterations=800, log=print, ay_limit_g=0.75)
     return rows
 
 
-def _case_names(text):
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    bad = [n for n in names if n not in CASES]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"unknown case name(s) {', '.join(bad) or repr(text)}; "
-                                         f"expected some of {', '.join(CASES)}")
-    return names
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bptt.study.paper.best",
                                  description=__doc__.split("\n")[0])
@@ -239,7 +230,7 @@ def main(argv=None):
     ap.add_argument("--lbfgs-iter", type=count(0), default=1500)
     ap.add_argument("--ilqr-iter", type=count(0), default=10)
     ap.add_argument("--dy-iter", type=count(0), default=300)
-    ap.add_argument("--cases", default=None, type=_case_names,
+    ap.add_argument("--cases", default=None, type=names(CASES, "case name"),
                     help=f"comma-separated case names of {', '.join(CASES)} (default: all)")
     ap.add_argument("--speed", action="store_true",
                     help="instead: Figs. 1 and 2 from u = 0 by Dai-Yuan, L-BFGS-B and "

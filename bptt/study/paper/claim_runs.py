@@ -44,7 +44,7 @@ from ...vehicle.layout import J_X, J_Y
 from ...vehicle.params import check_mu
 from .. import interrupt, store
 from ..case import CASES, N, TAU, TF, Setting, build, passive, record
-from ..cli import output_dir
+from ..cli import names, output_dir
 from ..manoeuvres import (control_bounds, control_bounds_jacobian, driver_rhs,
                           tracking_cost, tracking_cost_gradient)
 from .claims import corridor_metrics, metrics
@@ -423,15 +423,6 @@ def run(out="results", parts=PARTS, mu=0.4, log=print):
     return data
 
 
-def _parts(text):
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    bad = [n for n in names if n not in PARTS]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"unknown part(s) {', '.join(bad) or repr(text)}; "
-                                         f"expected some of {', '.join(PARTS)}")
-    return names
-
-
 def _mu(text):
     try:
         return check_mu(text)
@@ -443,7 +434,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bptt.study.paper.claim_runs",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="results")
-    ap.add_argument("--parts", type=_parts, default=list(PARTS),
+    ap.add_argument("--parts", type=names(PARTS, "part"), default=list(PARTS),
                     help=f"comma-separated, some of {', '.join(PARTS)} (default: all)")
     ap.add_argument("--mu", type=_mu, default=0.4, help="friction coefficient of claim 9")
     a = ap.parse_args(argv)
