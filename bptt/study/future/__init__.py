@@ -3,10 +3,14 @@
 - :mod:`~bptt.study.future.minimum_time`: minimum time through the corridor of eq. (44)
   per actuator configuration (:func:`bptt.free_final_time` with ``minimize(...,
   design=[T index])``), checked against a bisection over fixed-``T`` solves;
+- :mod:`~bptt.study.future.tuning`: a yaw-rate / side-slip feedback law for ARS and TVD,
+  its gains tuned over a scenario set (:class:`bptt.feedback.Scenarios`), against the
+  open-loop optimum, the linear-quadratic design and the passive car
+  (``--studies tuning``: ``future_tuning.json`` and ``.npz``);
 - ``python -m bptt.study.future --out results`` runs the studies and stores
   ``future.json`` and ``future_trajectories.npz`` (:mod:`bptt.study.store`).
 """
 
-from . import minimum_time
+from . import minimum_time, tuning
 
-__all__ = ["minimum_time"]
+__all__ = ["minimum_time", "tuning"]

@@ -11,8 +11,10 @@ import numpy as np
 from .. import interrupt, store
 from ..cli import count, output_dir
 from . import minimum_time as mt
+from . import tuning
 
 JSON, NPZ = "future.json", "future_trajectories.npz"
+STUDIES = ("minimum_time", "tuning")
 
 
 def minimum_time_study(N, max_iter, steps, configurations, log=print):
@@ -60,12 +62,26 @@ def main(argv=None):
     ap.add_argument("--bisection-steps", type=count(0), default=1)
     ap.add_argument("--configurations", nargs="+", default=list(mt.CONFIGURATIONS),
                     choices=mt.CONFIGURATIONS)
+    ap.add_argument("--studies", nargs="+", default=["minimum_time"], choices=STUDIES,
+                    help="the studies to run (default: minimum_time)")
     a = ap.parse_args(argv)
     output_dir(ap, a.out)
     confs = [c for c in mt.CONFIGURATIONS if c in a.configurations]
     if confs and confs[0] != "driver":
         ap.error("argument --configurations: the driver must be included (the actuators "
                  "replay its front steering)")
+    if "tuning" in a.studies:
+        with interrupt.sticky():
+            t0 = time.perf_counter()
+            doc, arrays = tuning.tuning_study()
+            doc["wall_s"] = time.perf_counter() - t0
+            st = store.Store(a.out, create=True)
+            st.commit({"future_tuning.json": store.json_bytes(doc),
+                       "future_tuning.npz": store.npz_bytes(arrays)})
+        print(f"wrote future_tuning.json and future_tuning.npz to {st.path} "
+              f"({doc['wall_s']:.0f} s)")
+    if "minimum_time" not in a.studies:
+        return 0
     t0 = time.perf_counter()
     with interrupt.sticky():    # a Ctrl-C that numba swallows still stops the run
         res, arrays = minimum_time_study(a.N, a.max_iter, a.bisection_steps, confs)
