@@ -224,16 +224,21 @@ def scenario_set(setting: Setting, actuators: str, scenarios, scales, aggregate=
                  sharpness=None, gain_bounds=None) -> Scenarios:
     """:class:`bptt.feedback.Scenarios` of the law over ``scenarios`` (each cost
     scaled by ``scales``)."""
+    if len(scales) != len(scenarios):
+        raise ValueError(f"scales must have one entry per scenario ({len(scenarios)}), got "
+                         f"{len(scales)}")
     mu0, U0 = scenarios[0]
     disc = _disc(setting, actuators, mu0, U0, scale=scales[0])
     base = disc.problem
     n_p = base.params.size - theta_row(setting, actuators, mu0, U0, (0, 0)).size
     pairs = []
     for (mu, U), s in zip(scenarios, scales):
-        pr = closed_problem(setting, actuators, mu, U, scale=s)
-        if pr.params.size != base.params.size:
+        # the plant's problem only (no new closed-loop callables to compile)
+        pr = scenario_problem(setting, actuators, mu, U, s)
+        p = np.concatenate([pr.params, theta_row(setting, actuators, mu, U, (0.0, 0.0))])
+        if p.size != base.params.size:
             raise ValueError("every scenario must have the same parameter layout (grid)")
-        pairs.append((pr.x0, pr.params))
+        pairs.append((pr.x0, p))
     return Scenarios(disc, list(range(n_p, n_p + N_GAINS)), pairs, aggregate=aggregate,
                      sharpness=sharpness, gain_bounds=gain_bounds)
 
