@@ -101,3 +101,24 @@ def test_bad_actuators_named():
         T.scenario_problem(T.Setting(), "ALSD", 1.0, 20.0)
     with pytest.raises(ValueError, match="Setting needs"):
         T.Setting(tf=1.0, Ts=2.0)
+
+
+def test_cli_tuning_branch_commits_its_files_alone(tmp_path, monkeypatch):
+    """``--studies tuning`` stores future_tuning.json and .npz in one commit and runs
+    nothing else (the study itself replaced by a stub: the real one takes minutes)."""
+    from bptt.study import store
+    from bptt.study.future import __main__ as cli
+    calls = []
+
+    def stub(**kw):
+        calls.append(kw)
+        return {"configurations": {}}, {"x": np.arange(3.0)}
+    monkeypatch.setattr(cli.tuning, "tuning_study", stub)
+    monkeypatch.setattr(cli, "minimum_time_study", lambda *a, **k: pytest.fail("ran minimum time"))
+    assert cli.main(["--out", str(tmp_path), "--studies", "tuning"]) == 0
+    st = store.open_store(tmp_path)
+    doc = st.read_json("future_tuning.json")
+    assert len(calls) == 1 and doc["wall_s"] >= 0
+    assert np.array_equal(st.read_npz("future_tuning.npz")["x"], np.arange(3.0))
+    with pytest.raises(SystemExit):
+        cli.main(["--out", str(tmp_path), "--studies", "nonsense"])
