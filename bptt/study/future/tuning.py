@@ -22,7 +22,8 @@ The feedback law (:func:`law`), for ARS (rear steer, deg) or TVD (torque transfe
 the actuator's range ``b`` kept by the ``tanh`` (it saturates rather than being bounded).
 The gains ``theta = (K_r, K_b)`` are the parameters of the closed loop
 (:func:`bptt.feedback.closed_loop`); their gradient is the parameter adjoint of
-Sec. III's sweep (:meth:`bptt.Discretization.param_gradient`), summed over the scenarios
+Sec. III's backward sweep through the Adams steps of eq. (15) (the running cost entering as
+the extra state of eq. (13); :meth:`bptt.Discretization.param_gradient`), summed over the scenarios
 of :class:`bptt.feedback.Scenarios` (mean or smooth maximum of the scaled costs).
 Compared with: the open-loop optimum of each scenario (``bptt.minimize`` over ``u(t)``
 with the actuator range as bounds, the upper bound of what a law can do), the classical
