@@ -198,6 +198,59 @@ def test_jacobian_matches_central_differences(c):
         assert worst <= 1e-6, (CASES[c], ("10-DOF", "7-DOF")[which], worst)
 
 
+def param_columns(f, x, u, t, p, cols):
+    """As :func:`central_columns`, for the columns ``d f/d p[c]``, ``c`` in ``cols``
+    (h = s max(1, |p_c|)). Returns an array (len(STEPS), n, len(cols))."""
+    out = np.empty((len(STEPS), x.size, len(cols)))
+
+    def at(c, d):
+        pp = p.copy()
+        pp[c] += d
+        return f(x, u, t, pp)
+
+    for k, c in enumerate(cols):
+        for i, s in enumerate(STEPS):
+            h = s * max(1.0, abs(p[c]))
+            c1 = (at(c, h) - at(c, -h)) / (2.0 * h)
+            c2 = (at(c, 0.5 * h) - at(c, -0.5 * h)) / h
+            out[i, :, k] = (4.0 * c2 - c1) / 3.0
+    return out
+
+
+@pytest.mark.parametrize("c", range(len(CASES)), ids=["-".join(map(str, k)) for k in CASES])
+def test_parameter_jacobian_matches_central_differences(c):
+    """jac10_params / jac7_params: every column of ``L.DESIGN_PARAMS`` against
+    Richardson-extrapolated central differences in that parameter, at the same sample
+    points as the state/control columns (every configuration, mu 1 and 0.6, both tyre
+    sets, speed hold and unmirrored tyres)."""
+    from bptt.vehicle import rhs7, rhs10
+    from bptt.vehicle.jacobian import jac7_params, jac10_params
+    p = case_params(c)
+    X10, X7, U, T = sample_points(np.random.default_rng(200 + c), 3, p)
+    for f, jac, X, name in ((rhs10, jac10_params, X10, "10-DOF"), (rhs7, jac7_params, X7, "7-DOF")):
+        worst = 0.0
+        for i in range(T.size):
+            J = jac(X[i], U[i], T[i], p)
+            assert J.shape == (X.shape[1], L.N_DESIGN) and J.flags.c_contiguous
+            C = param_columns(f, X[i], U[i], T[i], p, L.DESIGN_PARAMS)
+            worst = max(worst, jacobian_error(J, C).max())
+        assert worst <= 1e-6, (CASES[c], name, worst)
+
+
+def test_parameter_jacobian_refuses_a_parameter_read_inside_a_whole_call():
+    """A selected parameter that a function called as a whole reads (the differential's
+    speed-ratio limit, read inside ``diff_transfer``) would get a silently zero column:
+    the generator refuses it instead."""
+    from bptt.vehicle import _adgen, model10
+    gen = _adgen.Gen()
+    b = {"t": _adgen.Val("t"), "xd": _adgen.ArrOut(), "out": _adgen.ArrOut(),
+         "want": _adgen.Const(False, "False"), "x": _adgen.ArrIn("x", 0, "0", active=False),
+         "u": _adgen.ArrIn("u", 0, "0", active=False),
+         "p": _adgen.ParIn("p", {L.P_KDIFF: 0})}
+    with pytest.raises(NotImplementedError, match="diff_transfer reads the active parameter"):
+        _adgen._top(gen, model10.eval10, "j", "L.N_STATES", "1", b, "")
+
+
 def test_samples_cover_the_switches_and_combined_slip():
     """The points of the test above do reach the differential's gate and direction blend
     (strictly inside the smoothstep ramps) and the tyres' combined-slip region."""

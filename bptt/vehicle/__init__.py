@@ -34,8 +34,9 @@ from .actuators import CHANNELS, CONFIGURATIONS, Channel, Configuration, configu
 from .common import delta_f_at, diff_transfer
 from .layout import (IDR, IDT, IOM_FL, IOM_FR, IOM_RL, IOM_RR, IP, IPHI, IPSI, IQ, IR, ITHETA,
                      IU, IV, IW, IX, IY, IZ, N_OUTPUTS, N_STATES, N_STATES_7, OUTPUT_NAMES,
-                     STATE_NAMES, STATE_NAMES_7, STATE_UNITS, params_end)
-from .jacobian import jac10, jac7
+                     STATE_NAMES, STATE_NAMES_7, STATE_UNITS, DESIGN_PARAMS, N_DESIGN,
+                     params_end)
+from .jacobian import jac10, jac7, jac10_params, jac7_params
 from .linear import axle_cornering_stiffness, steady_gains, understeer_gradient
 from .model7 import outputs7, rhs7
 from .model10 import ground_velocity10, outputs10, rhs10
@@ -51,7 +52,8 @@ from .tyre import cornering_stiffness, mf52, tyre_forces
 CONTROL_NAMES = ("delta_r_cmd", "dT_cmd")
 
 __all__ = [
-    "rhs10", "rhs7", "jac10", "jac7", "outputs10", "outputs7", "ground_velocity10", "params_end", "VehicleParams", "TyreMF52", "TYRE_SET_A",
+    "rhs10", "rhs7", "jac10", "jac7", "jac10_params", "jac7_params", "DESIGN_PARAMS",
+    "N_DESIGN", "outputs10", "outputs7", "ground_velocity10", "params_end", "VehicleParams", "TyreMF52", "TYRE_SET_A",
     "TYRE_SET_B", "ACTUATOR_CONFIGS", "actuator_flags", "initial_state", "initial_state7",
     "make_params", "make_problem", "simulate", "step_stability", "check_step_size", "StepStabilityWarning", "trajectory_outputs", "delta_f_samples",
     "configuration", "Configuration", "Channel", "CHANNELS", "CONFIGURATIONS", "actuators",

@@ -81,14 +81,26 @@ class Tup:
 
 
 class ArrIn:
-    """An input array whose elements are independent variables (x or u)."""
+    """An input array (x or u) whose elements are independent variables, or with
+    ``active=False`` passive ones (the parameter Jacobian: functions taking it are
+    still inlined, so that the code is the same as for ``[X U]``)."""
 
-    def __init__(self, name, offset, offset_code):
+    def __init__(self, name, offset, offset_code, active=True):
         self.name, self.offset, self.offset_code = name, offset, offset_code
+        self.active = active
 
 
 class ArrOut:
     """The output array xd: writes become Jacobian rows."""
+
+
+class ParIn:
+    """The parameter array ``p`` when parameters are independent variables: a read
+    ``p[c]`` at a constant index ``c`` in ``cols`` is active (direction ``cols[c]``),
+    every other read is passive."""
+
+    def __init__(self, name, cols):
+        self.name, self.cols = name, dict(cols)
 
 
 class Glob:
@@ -255,9 +267,20 @@ class Func:
         if isinstance(base, ArrIn):
             if not isinstance(idx, Const):
                 raise NotImplementedError(f"non-constant state index {ast.unparse(node)}")
+            if not base.active:
+                return Val(f"{base.name}[{idx.code}]")
             k = base.offset + int(idx.value)
             self.top.colcode.setdefault(
                 k, idx.code if base.offset == 0 else f"{base.offset_code} + {idx.code}")
+            return Val(f"{base.name}[{idx.code}]", {k: "1.0"})
+        if isinstance(base, ParIn):
+            if not isinstance(idx, Const):
+                raise NotImplementedError(f"non-constant parameter index {ast.unparse(node)} "
+                                          "where p is active")
+            k = base.cols.get(int(idx.value))
+            if k is None:
+                return Val(f"{base.name}[{idx.code}]")
+            self.top.colcode.setdefault(k, repr(k))
             return Val(f"{base.name}[{idx.code}]", {k: "1.0"})
         if isinstance(base, Tup):
             if not isinstance(idx, Const):
@@ -377,6 +400,15 @@ class Func:
         name = py.__name__
         if any(isinstance(a, (ArrIn, ArrOut, Tup)) for a in args):
             return self.inline(fn, args, blk)
+        for j, a in enumerate(args):
+            if isinstance(a, ParIn):
+                read = _reads_params(fn.obj, j, a.cols)
+                if read is not None:
+                    raise NotImplementedError(
+                        f"{name} reads the active parameter p[{read}] but is called as a "
+                        "whole (only the top-level model and the functions it inlines may "
+                        "read active parameters)")
+                args[j] = Val(a.name)      # no active read inside: p is passive there
         active = [isinstance(a, Val) and bool(a.t) for a in args]
         codes = [_val(a).v for a in args]
         spec = self.gen.spec(fn.obj, tuple(active)) if any(active) else None
@@ -531,7 +563,7 @@ class Func:
             raise NotImplementedError(f"assignment target {ast.unparse(target)}")
 
     def bind(self, name, val, blk):
-        if isinstance(val, (Const, Tup, Glob, ArrIn, ArrOut)):
+        if isinstance(val, (Const, Tup, Glob, ArrIn, ArrOut, ParIn)):
             return val
         if _ATOM.match(val.v) and all(_ATOM.match(c) for c in val.t.values()):
             return val
@@ -586,6 +618,52 @@ def _unflatten(shape, it):
     if shape is None:
         return next(it)
     return Tup(_unflatten(s, it) for s in shape)
+
+
+def _const_index(node, globs):
+    """Value of an index expression made of module constants (``L.P_KF``, ``3``), or
+    None."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, int):
+        return node.value
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+        v = getattr(globs.get(node.value.id), node.attr, None)
+        return v if isinstance(v, int) and not isinstance(v, bool) else None
+    if isinstance(node, ast.Name):
+        v = globs.get(node.id)
+        return v if isinstance(v, int) and not isinstance(v, bool) else None
+    return None
+
+
+def _reads_params(fn, pos, cols, seen=None):
+    """The first active parameter index that ``fn`` (argument ``pos`` being ``p``), or a
+    model function it passes ``p`` on to, reads at a constant index; 0 if none. (Reads at
+    computed indices, e.g. the steering samples ``p[P_DF0 + k]``, are not seen: the
+    generated module's tests compare every column with central differences.)"""
+    seen = set() if seen is None else seen
+    key = (fn.py_func.__module__, fn.py_func.__name__, pos)
+    if key in seen:
+        return None
+    seen.add(key)
+    py = fn.py_func
+    tree = ast.parse(textwrap.dedent(inspect.getsource(py))).body[0]
+    pname = tree.args.args[pos].arg
+    globs = py.__globals__
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name) \
+                and node.value.id == pname:
+            c = _const_index(node.slice, globs)
+            if c is not None and c in cols:
+                return c
+        if isinstance(node, ast.Call):
+            callee = None
+            if isinstance(node.func, ast.Name):
+                callee = globs.get(node.func.id)
+            for j, a in enumerate(node.args):
+                if isinstance(a, ast.Name) and a.id == pname and hasattr(callee, "py_func"):
+                    r = _reads_params(callee, j, cols, seen)
+                    if r is not None:
+                        return r
+    return None
 
 
 # ----------------------------------------------------------------- specs
@@ -723,7 +801,7 @@ def _counts(blk):
     return n
 
 
-def _top(gen, fn, name, nx_code, nu, bindings, doc):
+def _top(gen, fn, name, nx_code, ncols_code, bindings, doc):
     tree, globs = gen.source(fn)
     f = Func(gen, tree, globs, "top")
     f.top = f
@@ -735,12 +813,13 @@ def _top(gen, fn, name, nx_code, nu, bindings, doc):
     _dce(blk)
     head = ["@njit(cache=True, fastmath=False)", f"def {name}(x, u, t, p):",
             f'    """{doc}"""',
-            f"    J = np.zeros(({nx_code}, {nx_code} + {nu}))"]
+            f"    J = np.zeros(({nx_code}, {ncols_code}))"]
     return head + _render(blk, 1) + ["    return J"], _counts(blk)
 
 
 def generate():
     """Source text of :mod:`bptt.vehicle.jacobian`."""
+    from . import layout as L
     from . import model7, model10
     gen = Gen()
     common = {"t": Val("t"), "p": Val("p"), "xd": ArrOut(), "out": ArrOut(),
@@ -753,7 +832,19 @@ def generate():
         doc = (f"Exact ``[X U] = [d phi/dx, d phi/du]`` (eqs. (33)-(34), (36)) of the {what}."
                f"\n\n    Same arguments as the right-hand side; returns a C-contiguous array of "
                f"shape\n    ({nxc}, {nxc} + 2).")
-        lines, _ = _top(gen, fn, name, nxc, 2, b, doc)
+        lines, _ = _top(gen, fn, name, nxc, f"{nxc} + 2", b, doc)
+        tops.append(lines)
+    cols = {c: k for k, c in enumerate(L.DESIGN_PARAMS)}
+    for fn, name, nxc, what in (
+            (model10.eval10, "jac10_params", "L.N_STATES", "10-DOF model, :func:`rhs10`"),
+            (model7.eval7, "jac7_params", "L.N_STATES_7", "7-DOF model, :func:`rhs7`")):
+        b = dict(common, x=ArrIn("x", 0, "0", active=False), u=ArrIn("u", 0, "0", active=False),
+                 p=ParIn("p", cols))
+        doc = (f"Exact ``d phi/dp`` of the {what}, for the parameters\n    "
+               f"``p[L.DESIGN_PARAMS[c]]`` (column c).\n\n    Same arguments as the "
+               f"right-hand side; returns a C-contiguous array of shape\n    "
+               f"({nxc}, L.N_DESIGN).")
+        lines, _ = _top(gen, fn, name, nxc, "L.N_DESIGN", b, doc)
         tops.append(lines)
     digest = source_digest(gen.sources)
     imports = sorted(gen.imports.items())
@@ -767,7 +858,7 @@ def generate():
     for mod in sorted(by_mod):
         out.append(f"from {'.' + mod.rsplit('.', 1)[1]} import {', '.join(sorted(by_mod[mod]))}")
     srcs = "".join(f"\n    {q!r}," for q in sorted(gen.sources))
-    out.append(f'\n__all__ = ["jac10", "jac7"]\n\n#: model functions this module was generated from'
+    out.append(f'\n__all__ = ["jac10", "jac7", "jac10_params", "jac7_params"]\n\n#: model functions this module was generated from'
                f'\nSOURCES = ({srcs}\n)\nSOURCE_DIGEST = "{digest}"\n')
     out.append(_render_specs(gen))
     for lines in tops:

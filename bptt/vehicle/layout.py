@@ -139,6 +139,18 @@ P_DF_N = VEHICLE.add("n_delta_f", "number n of front-steer samples (0: no steeri
 P_DF_DT = VEHICLE.add("dt_delta_f", "spacing of the samples, s (sample k at t = k dt)")
 P_DF0 = VEHICLE.size   # first sample; the samples end the vehicle part of p
 
+#: the vehicle parameters whose derivatives d phi/dp the generated ``jac10_params`` and
+#: ``jac7_params`` give exactly (column c for ``p[DESIGN_PARAMS[c]]``): masses,
+#: inertias and geometry, suspension, friction and cornering stiffness, the actuator
+#: lag and scales and the drive torque. Pass them as
+#: ``Problem(dynamics_param_jacobian=jac10_params, param_derivative_columns=DESIGN_PARAMS)``;
+#: the other entries of ``p`` (tyre coefficients, smoothing widths, flags, steering
+#: samples) are differenced when a study selects them.
+DESIGN_PARAMS = (P_MS, P_MUF, P_MUR, P_IXX, P_IYY, P_IZZ, P_IXZ, P_A, P_B, P_TF, P_TR, P_HS,
+                 P_HU, P_KF, P_KR, P_CF, P_CR, P_KARBF, P_KARBR, P_CDA, P_TDRIVE, P_TACT,
+                 P_SDR, P_SDT, P_MU, P_LKYF, P_LKYR)
+N_DESIGN = len(DESIGN_PARAMS)
+
 
 @njit(cache=True)
 def params_end(p):
