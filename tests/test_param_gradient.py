@@ -336,3 +336,40 @@ def test_bad_param_derivative_columns():
     with pytest.raises(ValueError, match=r"terminal_cost_param_gradient must return shape "
                                          r"\(2,\)"):
         make_pnl(terminal_cost_param_gradient=pnl_dPhi0_dp0124, param_derivative_columns=[3, 4])
+
+
+# ------------------------------------------------------------------ on the vehicle
+@pytest.mark.parametrize("actuators", ["none", "ARS", "TVD", "ALSD", "ARS+TVD"])
+@pytest.mark.parametrize("mu", [1.0, 0.6])
+def test_vehicle_param_gradient_matches_central_differences(actuators, mu):
+    """dJ/dp on the car (double lane change, tracking task, exact Jacobians: jac10 for
+    [X U], jac10_params for the design parameters) against Richardson-extrapolated
+    central differences of the discrete cost in each parameter, for every actuator
+    configuration at mu 1 and 0.6, on a 1.2 s piece (tau = 3 ms) under nonzero controls."""
+    from bptt.study.manoeuvres import DoubleLaneChange, vehicle_problem
+    from bptt.vehicle import initial_state, layout as L, make_params, rhs10
+    man = DoubleLaneChange()
+    tf, dt = 1.2, 0.003
+    N = round(tf / dt)
+    t = np.arange(N + 1) * dt
+    df = np.radians(2.5) * np.sin(np.pi * t / 1.2)
+    p = make_params(df, tf, dt, mu, actuators)
+    pr = vehicle_problem(rhs10, initial_state(man.U0), tf, p, man, "tracking")
+    assert pr.dynamics_param_jacobian is not None
+    disc = bptt.discretize(pr, N, jacobian="analytic")
+    rng = np.random.default_rng(3)
+    u = 0.3 * np.sin(np.linspace(0.0, 4.0, N))[:, None] + 0.05 * rng.standard_normal((N, pr.n_u))
+    sel = [L.P_KARBF, L.P_KARBR, L.P_IZZ, L.P_MU, L.P_LKYR, L.P_SDR, L.P_SDT, L.P_TACT]
+    J, G, dp = disc.param_gradient(u, sel)
+    assert J == disc.cost(u)
+    for k, c in enumerate(sel):
+        def cost(h):
+            q = pr.params.copy()
+            q[c] += h
+            return disc.with_params(q).cost(u)
+        h = 1e-4 * max(1.0, abs(pr.params[c]))
+        d1 = (cost(h) - cost(-h)) / (2 * h)
+        d2 = (cost(0.5 * h) - cost(-0.5 * h)) / h
+        fd = (4 * d2 - d1) / 3
+        assert abs(dp[k] - fd) <= 1e-6 * max(abs(fd), 1e-8 * abs(J) / max(1.0, abs(pr.params[c]))), \
+            (actuators, mu, c, dp[k], fd)

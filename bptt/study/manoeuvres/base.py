@@ -18,7 +18,7 @@ import numpy as np
 
 from ... import vehicle
 from ...problem import Problem
-from ...vehicle import jac10, params_end, rhs10
+from ...vehicle import DESIGN_PARAMS, jac10, jac10_params, params_end, rhs10
 
 __all__ = ["Manoeuvre", "vehicle_params_array"]
 
@@ -105,7 +105,8 @@ class Manoeuvre:
     def problem(self, dynamics, x0, tf, vehicle_params, task, t_ref=None, X_ref=None,
                 Y_ref=None, exit=True, exact=True) -> Problem:
         """The :class:`bptt.Problem` of ``task`` for the car ``dynamics`` (``rhs10``, its
-        exact Jacobian ``jac10`` attached, or a :meth:`lagged` variant) from ``x0``;
+        exact Jacobian ``jac10`` and parameter Jacobian ``jac10_params`` of the design
+        parameters ``DESIGN_PARAMS`` attached, or a :meth:`lagged` variant) from ``x0``;
         ``exact=False``: no derivative callables (finite differences only)."""
         self.check_task(task)
         vp = vehicle_params_array(vehicle_params)
@@ -115,6 +116,10 @@ class Manoeuvre:
         if lag is not None:
             x0 = np.concatenate([x0, np.zeros(lag[2])])
         jac = lag[1] if lag is not None else (jac10 if dynamics is rhs10 else None)
+        # exact d phi/dp of the car's design parameters (for param_gradient, co-design)
+        pjac = {"dynamics_param_jacobian": jac10_params,
+                "param_derivative_columns": DESIGN_PARAMS} \
+            if exact and dynamics is rhs10 else {}
         F0, dF0 = self.running_cost(task, lag is not None)
         g, dg, w = self.constraints(task)
         phi, w_phi = self.final(task, exit)
@@ -123,4 +128,4 @@ class Manoeuvre:
         return Problem(dynamics, x0, tf, self.n_u, running_cost=F0, inequality=g,
                        inequality_weight=w, final=phi, final_weight=w_phi, params=p,
                        dynamics_jacobian=jac, running_cost_gradient=dF0,
-                       inequality_jacobian=dg)
+                       inequality_jacobian=dg, **pjac)
