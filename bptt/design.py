@@ -48,9 +48,17 @@ class JointDesign:
     (lo, hi)`` (floats or one per entry, ``-inf``/``inf`` open) and the problem's
     control bounds are ``u_lower``/``u_upper`` of shape (1, n_u), or None when there
     are none. The start ``theta0`` is ``disc.params[design]``.
+
+    ``design_scale`` (floats > 0, one per entry or one for all; default 1): the row
+    holds ``theta / design_scale``, so that a design in physical units (an anti-roll
+    bar of 4e4 N m/rad next to controls of order 1) enters the optimiser at the
+    controls' scale; the gradient entries are ``design_scale dJ/dtheta`` and the
+    bounds are divided alike. ``theta``, ``design_bounds``, ``split`` and the result
+    stay in the parameter's own units; only the row ``w`` (what ``callback`` sees) is
+    scaled.
     """
 
-    def __init__(self, disc: Discretization, design, design_bounds=None):
+    def __init__(self, disc: Discretization, design, design_bounds=None, design_scale=None):
         if not isinstance(disc, Discretization):
             raise TypeError(f"disc must be a bptt.Discretization for a design optimisation, "
                             f"got {type(disc).__name__}")
@@ -73,6 +81,13 @@ class JointDesign:
                 j = int(np.flatnonzero(lo > hi)[0])
                 raise ValueError(f"design_bounds: lo > hi for design entry {j} "
                                  f"(p[{int(self.design[j])}]): {lo[j]} > {hi[j]}")
+        if design_scale is None:
+            scale = np.ones(n_d)
+        else:
+            scale = _bounds_side(design_scale, n_d, "design_scale")
+            if not np.all(np.isfinite(scale) & (scale > 0)):
+                raise ValueError(f"design_scale must be finite and > 0, got {scale}")
+        self.scale = scale
         self.design_lower, self.design_upper = lo, hi
         self.bounded = bool(np.any(np.isfinite(lo)) or np.any(np.isfinite(hi)))
         if disc.u_lower is None and not self.bounded:
@@ -80,8 +95,8 @@ class JointDesign:
         else:
             ul = np.full(self._n, -np.inf) if disc.u_lower is None else disc.u_lower.ravel()
             uh = np.full(self._n, np.inf) if disc.u_upper is None else disc.u_upper.ravel()
-            self.u_lower = np.concatenate([ul, lo])[None, :]
-            self.u_upper = np.concatenate([uh, hi])[None, :]
+            self.u_lower = np.concatenate([ul, lo / scale])[None, :]
+            self.u_upper = np.concatenate([uh, hi / scale])[None, :]
         self.theta0 = np.clip(disc.params[self.design], lo, hi)
 
     def check_u(self, w) -> np.ndarray:
@@ -89,18 +104,18 @@ class JointDesign:
         return control_array(w, 1, self.n_u, name="w", what="1")
 
     def join(self, u, theta=None) -> np.ndarray:
-        """The row ``[u.ravel(), theta]`` (``theta`` None: ``theta0``)."""
+        """The row ``[u.ravel(), theta / design_scale]`` (``theta`` None: ``theta0``)."""
         u = self.base.check_u(u)
         theta = self.theta0 if theta is None else np.asarray(theta, dtype=np.float64)
         if theta.shape != (self.design.size,) or not np.all(np.isfinite(theta)):
             raise ValueError(f"theta must be {self.design.size} finite floats, got {theta!r}")
-        return np.concatenate([u.ravel(), theta])[None, :]
+        return np.concatenate([u.ravel(), theta / self.scale])[None, :]
 
     def split(self, w):
         """``(u, p)``: the controls (N, n_u) and the full parameter array of ``w``."""
         w = self.check_u(w)[0]
         p = self.base.params
-        p[self.design] = w[self._n:]
+        p[self.design] = w[self._n:] * self.scale
         return w[:self._n].reshape(self.base.N, self.base.n_u).copy(), p
 
     def _at(self, w):
@@ -112,10 +127,10 @@ class JointDesign:
         return d.cost(u)
 
     def value_and_gradient(self, w):
-        """``(J, [dJ/du, dJ/dtheta])``, the gradient as a row (1, n_u)."""
+        """``(J, [dJ/du, design_scale dJ/dtheta])``, the gradient as a row (1, n_u)."""
         d, u = self._at(w)
         J, G, dp = d.param_gradient(u, self.design)
-        return J, np.concatenate([G.ravel(), dp])[None, :]
+        return J, np.concatenate([G.ravel(), dp * self.scale])[None, :]
 
     def simulate(self, w, include_cost: bool = False) -> np.ndarray:
         d, u = self._at(w)

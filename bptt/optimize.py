@@ -142,7 +142,7 @@ def _step_name(step):
 def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400,
              gtol: float = 0.0, ftol: float | None = None, window: int | None = None,
              callback=None, progress: bool = False, design=None, design_bounds=None,
-             **options) -> OptimizeResult:
+             design_scale=None, **options) -> OptimizeResult:
     """Minimise the discrete cost ``disc.cost(u)`` from ``u0``.
 
     Parameters
@@ -188,6 +188,11 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
     design_bounds : pair ``(lo, hi)``, optional
         Bounds of the design, floats or one per entry (``-inf``/``inf`` open), kept
         by ``"l-bfgs-b"`` (the start is clipped into them).
+    design_scale : float or one per design entry, optional
+        Units in which the optimiser sees the design (default 1): it works on
+        ``theta / design_scale``, e.g. the nominal values of physical parameters, so
+        that they and the controls are of one order (the gradient is scaled alike;
+        ``design``, ``params`` and the bounds stay in the parameters' own units).
     **options
         Method-specific (table :data:`OPTIONS`; any other is rejected naming it
         and the method). CG/GD methods:
@@ -225,12 +230,13 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
     """
     name = _check(disc, method, max_iter, gtol, ftol, window, callback, options)
     if design is not None:
-        return _joint(disc, u0, name, method, design, design_bounds,
+        return _joint(disc, u0, name, method, design, design_bounds, design_scale,
                       dict(max_iter=max_iter, gtol=gtol, ftol=ftol, window=window,
                            callback=callback, progress=progress, **options))
-    if design_bounds is not None:
-        raise TypeError("design_bounds is given without design: pass design=[indices of "
-                        "params] too, or drop design_bounds")
+    for nm, v in (("design_bounds", design_bounds), ("design_scale", design_scale)):
+        if v is not None:
+            raise TypeError(f"{nm} is given without design: pass design=[indices of "
+                            f"params] too, or drop {nm}")
     _check_bounds(disc, name)
     if name in ("l-bfgs-b", "ilqr", "ddp", "fddp"):
         return _beyond_the_paper(name, disc, u0, max_iter, gtol, ftol, window, callback,
@@ -300,7 +306,7 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
     return make_result(disc, rec, status, message, it, obj.n_eval, name, rule.eta0)
 
 
-def _joint(disc, u0, name, method, design, design_bounds, kw):
+def _joint(disc, u0, name, method, design, design_bounds, design_scale, kw):
     """Controls and ``p[design]`` together (:class:`bptt.design.JointDesign`)."""
     if name in ("ilqr", "ddp", "fddp"):
         raise ValueError(
@@ -308,7 +314,7 @@ def _joint(disc, u0, name, method, design, design_bounds, kw):
             f"one quadratic subproblem per step in that step's control, and a parameter "
             f"constant over the whole horizon couples every step (it would need the "
             f"parameter as an extra state with zero dynamics); use method='l-bfgs-b'")
-    jd = JointDesign(disc, design, design_bounds)
+    jd = JointDesign(disc, design, design_bounds, design_scale)
     if jd.u_lower is not None and name not in ("l-bfgs-b",):
         raise ValueError(
             f"method {name!r} does not keep bounds, and this design optimisation has "

@@ -101,6 +101,60 @@ def test_unbounded_design_with_the_papers_cg():
     assert abs(res.cost - J_ref) < 1e-7 * abs(J_ref)
 
 
+# the same problem with the gain in "physical units": theta_phys = UNIT theta
+UNIT = 4.0e4
+
+
+@njit(cache=True)
+def lq_dyn_units(x, u, t, p):
+    out = np.empty(1)
+    out[0] = p[0] * x[0] + (p[1] / 4.0e4) * u[0]
+    return out
+
+
+@njit(cache=True)
+def lq_term_units(x, p):
+    th = p[1] / 4.0e4
+    return p[4] * x[0] * x[0] + p[5] * th * th
+
+
+def test_design_scale_brings_a_design_in_physical_units_to_the_outer_optimum():
+    """With design_scale the optimiser works on theta / scale: the design in units 4e4
+    times larger reaches the outer scalar minimisation's optimum (in its own units), the
+    bounds and the result stay in those units, and a scale of 1 is the unscaled run."""
+    theta_ref, J_ref = outer_reference()
+    p = P0.copy()
+    p[1] *= UNIT
+    pr = bptt.Problem(lq_dyn_units, [1.0], 1.0, 1, running_cost=lq_run,
+                      terminal_cost=lq_term_units, params=p)
+    disc = bptt.discretize(pr, N)
+    lo, hi = (UNIT * b for b in THETA_BOUNDS)
+    seen = []
+    res = bptt.minimize(disc, np.zeros((N, 1)), method="l-bfgs-b", design=[1],
+                        design_bounds=(lo, hi), design_scale=UNIT, max_iter=3000, gtol=1e-12,
+                        callback=lambda it, w, J, g: seen.append(w[0, -1]) and False)
+    assert abs(res.design[0] / UNIT - theta_ref) < 1e-5, (res.design, theta_ref, res.message)
+    assert abs(res.cost - J_ref) < 1e-7 * abs(J_ref), (res.cost, J_ref)
+    assert res.params[1] == res.design[0] and lo <= res.design[0] <= hi
+    assert max(seen) < 10.0      # the callback's row holds theta / scale, of order 1
+    # what the scale is for: in 10 iterations the unscaled design barely moves (its
+    # gradient entry is 1/UNIT of the controls' scale; measured 0.417 from theta_ref
+    # unscaled, 0.059 scaled)
+    err = {}
+    for sc in (None, UNIT):
+        r = bptt.minimize(disc, np.zeros((N, 1)), method="l-bfgs-b", design=[1],
+                          design_bounds=(lo, hi), design_scale=sc, max_iter=10)
+        err[sc] = abs(r.design[0] / UNIT - theta_ref)
+    assert err[UNIT] < 0.5 * err[None], err
+    # a scale of 1 changes nothing (bitwise the run without design_scale)
+    d0 = bptt.discretize(lq_design_problem(), N, jacobian="analytic")
+    a = bptt.minimize(d0, np.zeros((N, 1)), method="l-bfgs-b", design=[1],
+                      design_bounds=THETA_BOUNDS, max_iter=30)
+    b = bptt.minimize(d0, np.zeros((N, 1)), method="l-bfgs-b", design=[1],
+                      design_bounds=THETA_BOUNDS, design_scale=1.0, max_iter=30)
+    assert a.cost == b.cost and np.array_equal(a.u, b.u) and a.design[0] == b.design[0]
+
+
 @pytest.mark.parametrize("method", ["ilqr", "ddp"])
 def test_riccati_methods_refuse_a_design(method):
     disc = bptt.discretize(lq_design_problem(), N, jacobian="analytic")
@@ -125,6 +179,10 @@ def test_cg_refuses_design_bounds():
      r"design_bounds\[0\] \(lo\) must be a float or an array of shape \(1,\)"),
     (dict(design=[1], design_bounds=(np.nan, 2.0)), ValueError, "must not hold NaN"),
     (dict(design_bounds=(0.0, 1.0)), TypeError, "design_bounds is given without design"),
+    (dict(design_scale=2.0), TypeError, "design_scale is given without design"),
+    (dict(design=[1], design_scale=0.0), ValueError, "design_scale must be finite and > 0"),
+    (dict(design=[1], design_scale=[1.0, 2.0]), ValueError,
+     r"design_scale must be a float or an array of shape \(1,\)"),
 ])
 def test_bad_design_arguments(kw, err, text):
     disc = bptt.discretize(lq_design_problem(), N, jacobian="analytic")
