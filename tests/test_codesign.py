@@ -74,7 +74,7 @@ def test_joint_not_worse_than_sequential(task, disc):
     w0 = np.zeros((task.joint(disc).held.N, 2))
     th_p, J_p, _ = cd.passive_design(disc, task)
     # the passive optimum lowers the passive car's cost below the nominal bars'
-    assert J_p < cd._with_design(disc, task.nominal).cost(np.zeros((disc.N, disc.n_u)))
+    assert J_p < cd.with_design(disc, task.nominal).cost(np.zeros((disc.N, disc.n_u)))
     b_s, J_s, _, _ = cd.solve_controls(disc, task, th_p, w0, max_iter=100, restarts=0)
     dJ = cd.sensitivities(disc, task, th_p, b_s) * task.nominal
     lo, hi = task.bounds

@@ -13,7 +13,7 @@ SMALL = T.Setting(tf=1.5, N=300, t0=0.1, Ts=1.2)
 
 @pytest.mark.parametrize("act, gains", [("ARS", (-50.0, 50.0)), ("TVD", (50.0, -50.0))])
 def test_gain_gradient_matches_central_differences(act, gains):
-    d = T._disc(SMALL, act, 0.5, 22.0, gains=gains)
+    d = T.closed_disc(SMALL, act, 0.5, 22.0, gains=gains)
     sel = list(range(d.params.size - 10, d.params.size - 8))
     assert np.allclose(d.params[sel], gains)
     u = np.zeros((SMALL.N, 2))

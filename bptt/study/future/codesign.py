@@ -42,8 +42,8 @@ from ...vehicle import layout as L
 from ..manoeuvres import DoubleLaneChange
 
 __all__ = ["DESIGN", "NAMES", "UNITS", "Task", "task_from_store", "HeldDesign",
-           "solve_controls", "solve_joint", "passive_design", "outer", "sensitivities",
-           "study"]
+           "with_design", "solve_controls", "solve_joint", "passive_design", "outer",
+           "sensitivities", "study"]
 
 #: the design entries of the parameter array, their names and units
 DESIGN = np.array([L.P_KARBF, L.P_KARBR], dtype=np.int64)
@@ -167,7 +167,7 @@ class HeldDesign:
 
     def _at(self, w):
         blocks, theta = self.split(w)
-        return _with_design(self.base, theta, self.design), self.held.expand(blocks)
+        return with_design(self.base, theta, self.design), self.held.expand(blocks)
 
     def cost(self, w) -> float:
         d, u = self._at(w)
@@ -184,7 +184,8 @@ class HeldDesign:
         return d.simulate(u, include_cost)
 
 
-def _with_design(disc, theta, design=DESIGN):
+def with_design(disc, theta, design=DESIGN):
+    """``disc`` with the design entries ``p[design]`` set to ``theta`` (own units)."""
     p = disc.params
     p[design] = theta
     return disc.with_params(p)
@@ -216,7 +217,7 @@ def _restarted(obj, w0, max_iter, gtol, restarts):
 def solve_controls(disc, task, theta, w0, max_iter=400, gtol=1e-8, restarts=1):
     """Optimal control with the bars ``theta`` fixed: L-BFGS-B on the block values (held
     over ``task.hold`` steps); returns ``(blocks, J, status, iterations)``."""
-    held = HeldControls(_with_design(disc, theta), task.hold)
+    held = HeldControls(with_design(disc, theta), task.hold)
     res, it = _restarted(held, w0, max_iter, gtol, restarts)
     return res.u, float(res.cost), str(res.status), it
 
@@ -234,7 +235,7 @@ def solve_joint(disc, task, w0, theta0=None, max_iter=800, gtol=1e-8, restarts=1
 def sensitivities(disc, task, theta, blocks) -> np.ndarray:
     """``dJ/dtheta`` (per N m/rad) at the bars ``theta`` and the block values ``blocks``:
     the parameter adjoint (:meth:`bptt.Discretization.param_gradient`)."""
-    d = _with_design(disc, theta)
+    d = with_design(disc, theta)
     u = HeldControls(d, task.hold).expand(blocks)
     return np.asarray(d.param_gradient(u, DESIGN)[2], float)
 
@@ -254,7 +255,7 @@ def passive_design(disc, task, tol=1e-9, max_eval=60):
     u0 = np.zeros((disc.N, disc.n_u))
 
     def fun(z):
-        J, _, dp = _with_design(disc, z * s).param_gradient(u0, DESIGN)
+        J, _, dp = with_design(disc, z * s).param_gradient(u0, DESIGN)
         return J, dp * s
 
     r = _bounded(task, fun, np.ones(len(DESIGN)), tol, max_eval)
@@ -320,7 +321,7 @@ def study(task: Task, max_iter=800, outer_eval=40, outer_iter=None, log=print) -
         out[key] = {"theta": np.asarray(theta).tolist(), "J": float(J), "status": status,
                     "iterations": int(it), "wall_s": wall, "dJdtheta": dJ.tolist(),
                     "dJdtheta_scaled": (dJ * nom).tolist(), "at_bound": _at_bound(theta, task),
-                    "passive_J": float(_with_design(disc, theta).cost(
+                    "passive_J": float(with_design(disc, theta).cost(
                         np.zeros((disc.N, disc.n_u)))), **(extra or {})}
         arrays[f"{key}_blocks"] = np.asarray(blocks)
         log(f"{key}: theta / theta_nom = {np.round(np.asarray(theta) / nom, 4)}, J = {J:.8g} "
@@ -354,7 +355,7 @@ def study(task: Task, max_iter=800, outer_eval=40, outer_iter=None, log=print) -
         f"|J_outer - J_joint| / J = {o['rel_J_difference']:.2e}")
     arrays["t"] = disc.t
     for key in ("nominal", "sequential", "joint"):
-        d = _with_design(disc, np.array(out[key]["theta"]))
+        d = with_design(disc, np.array(out[key]["theta"]))
         arrays[f"{key}_x"] = d.simulate(HeldControls(d, task.hold).expand(
             arrays[f"{key}_blocks"]))
     return out, arrays

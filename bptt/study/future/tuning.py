@@ -47,7 +47,8 @@ from ...problem import Problem
 from ...vehicle import IR, IU, IV, jac10, params_end, rhs10
 from ...vehicle.linear import axle_cornering_stiffness, understeer_gradient
 
-__all__ = ["Setting", "law", "tuning_cost", "tuning_cost_gradient", "steer", "yaw_reference",
+__all__ = ["Setting", "actuator_bound", "closed_disc", "law", "tuning_cost",
+           "tuning_cost_gradient", "steer", "yaw_reference",
            "bicycle_matrices", "classical_gains", "scenario_problem", "closed_problem",
            "passive_costs", "tune", "open_loop", "tuning_study", "ACTUATORS", "N_GAINS",
            "TRAINING", "HELD_OUT"]
@@ -162,7 +163,9 @@ def tuning_cost_gradient(x, u, t, p):
     return g
 
 
-def _bound(actuators, vp):
+def actuator_bound(actuators, vp):
+    """The declared range ``b`` of the configuration's one channel, in its units (deg for
+    ARS, 1000 N m for TVD): the law saturates at it (``b tanh(.../b)``)."""
     ch = vehicle.configuration(actuators).channels[0]
     return ch.bound_in_units(vp)
 
@@ -179,7 +182,7 @@ def scenario_problem(setting: Setting, actuators: str, mu: float, U0: float,
     df = np.array([steer(k * dt, A, st.t0, st.Ts) for k in range(st.N + 1)])
     pv = vp.to_array(mu=mu, actuators=actuators, delta_f=df, dt=dt)
     block = np.array([st.w_r, st.w_b, st.R, scale, L, K, ay, A, st.t0, st.Ts])
-    b = _bound(actuators, vp)
+    b = actuator_bound(actuators, vp)
     lo = np.full(2, -np.inf)
     hi = np.full(2, np.inf)
     lo[ACTUATORS[actuators]], hi[ACTUATORS[actuators]] = -b, b
@@ -193,8 +196,8 @@ def theta_row(setting: Setting, actuators: str, mu: float, U0: float, gains) -> 
     """The law's ``theta`` for one scenario: the gains, then its constants."""
     L, K, ay, A = setting.reference_constants(mu, U0)
     kr, kb = (float(g) for g in gains)
-    return np.array([kr, kb, ACTUATORS[actuators], _bound(actuators, setting.vp), L, K, ay, A,
-                     setting.t0, setting.Ts])
+    return np.array([kr, kb, ACTUATORS[actuators], actuator_bound(actuators, setting.vp), L, K,
+                     ay, A, setting.t0, setting.Ts])
 
 
 def closed_problem(setting: Setting, actuators: str, mu: float, U0: float, gains=(0.0, 0.0),
@@ -205,7 +208,9 @@ def closed_problem(setting: Setting, actuators: str, mu: float, U0: float, gains
     return closed_loop(pr, law, theta_row(setting, actuators, mu, U0, gains))
 
 
-def _disc(setting, actuators, mu, U0, gains=(0.0, 0.0), scale=1.0, threads=None):
+def closed_disc(setting, actuators, mu, U0, gains=(0.0, 0.0), scale=1.0, threads=None):
+    """:func:`closed_problem` discretised on the setting's grid (central-difference
+    Jacobians of the closed loop; ``threads`` as in :func:`bptt.discretize`)."""
     kw = {} if threads is None else {"threads": threads}
     return discretize(closed_problem(setting, actuators, mu, U0, gains, scale), setting.N,
                       jacobian="central", **kw)
@@ -229,7 +234,7 @@ def scenario_set(setting: Setting, actuators: str, scenarios, scales, aggregate=
         raise ValueError(f"scales must have one entry per scenario ({len(scenarios)}), got "
                          f"{len(scales)}")
     mu0, U0 = scenarios[0]
-    disc = _disc(setting, actuators, mu0, U0, scale=scales[0])
+    disc = closed_disc(setting, actuators, mu0, U0, scale=scales[0])
     base = disc.problem
     n_p = base.params.size - theta_row(setting, actuators, mu0, U0, (0, 0)).size
     pairs = []
