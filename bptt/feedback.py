@@ -32,8 +32,29 @@ __all__ = ["closed_loop", "gains_index", "Scenarios", "AGGREGATES"]
 AGGREGATES = ("mean", "worst", "smooth-max")
 
 
+#: closed-loop callables already built, by (plant callables, law, n_p): closing the same
+#: law around the same plant again (another scenario, another start) reuses them and their
+#: compiled code instead of compiling new closures
+_CLOSED = {}
+
+
 def _closed_fns(pr, kappa, n_p):
-    """The closed-loop callables of ``pr`` (control ``kappa(x, t, theta) + v``)."""
+    """The closed-loop callables of ``pr`` (control ``kappa(x, t, theta) + v``), memoised."""
+    key = (pr.dynamics, pr.running_cost, pr.inequality, pr.equality, pr.terminal_cost,
+           pr.final, kappa, int(n_p))
+    try:
+        return dict(_CLOSED[key])
+    except (KeyError, TypeError):
+        pass
+    kw = _build_closed_fns(pr, kappa, n_p)
+    try:
+        _CLOSED[key] = dict(kw)
+    except TypeError:           # an unhashable callable: no memo
+        pass
+    return kw
+
+
+def _build_closed_fns(pr, kappa, n_p):
     kw = {}
     phi = pr.dynamics
 

@@ -21,7 +21,7 @@ Three ways to choose ``theta``:
   df/dp + dPhi/dp`` (``mu(l)`` with the Adams weights of eq. (15)).
 
 The design is optimised in units of the nominal bars (``theta / theta_nom``,
-:class:`ScaledDesign`): a bar rate of 4e4 N m/rad next to controls of order 1 would leave
+:class:`HeldDesign`): a bar rate of 4e4 N m/rad next to controls of order 1 would leave
 the quasi-Newton method's first steps blind in the design. :func:`outer` is the
 independent check of the joint optimum: a bounded minimisation over ``theta`` alone whose
 every evaluation is a tight optimal-control solve (warm-started).
