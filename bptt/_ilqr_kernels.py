@@ -17,7 +17,7 @@ point) stays the adjoint's.
 """
 
 import numpy as np
-from numba import njit, types
+from numba import njit, prange, types
 
 from . import _boxqp
 from ._kernels import failed_at, slope_at
@@ -139,8 +139,57 @@ def _add_hessian(vals, ha, nv, scale, H):
             s += 1
 
 
+@njit
+def _add_jacobian_hessian(jac, w, z, n, t, p, scale, row0, H):
+    """``H += scale sym(d/dz (w . phi_z))``: the Hessian of ``w . phi`` by forward
+    differences of the exact dynamics Jacobian ``jac`` (n x nv), ``1 + nv`` Jacobian
+    calls instead of the ``O(nv^2)`` dynamics calls of second differences, error
+    ``O(sqrt(eps))`` relative."""
+    nv = z.size
+    xc, uc = np.empty(n), np.empty(nv - n)
+    J = _call(jac, z, n, t, p, xc, uc)
+    if J.shape[0] != n or J.shape[1] != nv:
+        raise ValueError("dynamics_jacobian returned an array of the wrong shape")
+    for c in range(nv):
+        acc = 0.0
+        for r in range(n):
+            acc += w[r] * J[r, c]
+        row0[c] = acc
+    for j in range(nv):
+        v = z[j]
+        z[j] = v + _H_JAC * max(1.0, abs(v))
+        hh = z[j] - v
+        Jj = _call(jac, z, n, t, p, xc, uc)
+        z[j] = v
+        if Jj.shape[0] != n or Jj.shape[1] != nv:
+            raise ValueError("dynamics_jacobian returned an array of the wrong shape")
+        s = 0.5 * scale / hh
+        for c in range(nv):
+            acc = 0.0
+            for r in range(n):
+                acc += w[r] * Jj[r, c]
+            d = s * (acc - row0[c])
+            H[j, c] += d
+            H[c, j] += d
+
+
+@njit
+def _add_dynamics_hessian(phi, jac, has_jac, w, z, n, t, p, scale, row0, ia, ib, ha, hb, vals,
+                          H):
+    """``H += scale (w . phi)_zz``: from the exact Jacobian when there is one
+    (:func:`_add_jacobian_hessian`), else by second differences of ``w . phi``."""
+    if has_jac:
+        _add_jacobian_hessian(jac, w, z, n, t, p, scale, row0, H)
+    else:
+        _stencil(z, _H_HESS, ia, ib, ha, hb)
+        _values_w_phi(phi, w, z, n, t, p, ia, ib, ha, hb, vals)
+        _add_hessian(vals, ha, z.size, scale, H)
+
+
 #: how :func:`stage_hessians` gets the second derivatives of ``F0``
 HESS_DIFF2, HESS_GRAD_DIFF, HESS_EXACT = 0, 1, 2
+#: bits of ``cmode``: the exact Jacobian of the inequalities, of the equalities
+CMODE_G, CMODE_H = 1, 2
 
 
 @njit
@@ -257,60 +306,128 @@ def _stencil_arrays(nv):
             np.empty(S))
 
 
-@njit(int64(SCALAR_FN, VECTOR_FN, VECTOR_FN, VECTOR_FN, JACOBIAN_FN, int64, RVEC, RVEC, RVEC,
-            int64, float64, MAT, MAT, _T3, _T3, _T3, MAT, _T3), cache=True)
-def stage_hessians(F0, g, h, dF0, d2F0, hmode, wg, wh, p_in, has_F0, tau, Xs, U, XJ, UJ, HZ,
-                   G0, GZ):
+@njit
+def _penalty_jacobian(c, dc, exact, z, n, t, p, c0, Jc):
+    """``Jc = [dc/dx, dc/du]`` (n_c x nv) of a penalty vector at ``z``: the user's exact
+    Jacobian ``dc`` when ``exact`` (shape-checked), else forward differences of ``c``."""
+    if not exact:
+        _jacobian_vec(c, z, n, t, p, c0, Jc)
+        return
+    J = _call(dc, z, n, t, p, np.empty(n), np.empty(z.size - n))
+    if J.shape[0] != Jc.shape[0] or J.shape[1] != Jc.shape[1]:
+        raise ValueError("a constraint Jacobian returned an array of the wrong shape")
+    Jc[:, :] = J
+
+
+@njit
+def _stage_point(F0, g, h, dF0, d2F0, dg, dh, hmode, cmode, wg, wh, p, has_F0, tau, i, Xs,
+                 U, scratch, Hi, G0i, GZi):
+    """The stage model at step ``i`` into ``Hi``, ``G0i``, ``GZi`` (see
+    :func:`stage_hessians`); ``cmode``: bit 1 the inequalities' exact Jacobian ``dg``,
+    bit 2 the equalities' ``dh``; ``scratch`` as made in :func:`_stage_range`."""
+    z, xc, uc, ia, ib, ha, hb, vals, Jh, ch, cg, g0 = scratch
+    n = Xs.shape[1]
+    t = i * tau
+    z[:n] = Xs[i]
+    z[n:] = U[i]
+    Hi[:, :] = 0.0
+    if has_F0:
+        if hmode == HESS_EXACT:
+            _add_exact_hessian(d2F0, z, n, t, p, tau, Hi)
+        elif hmode == HESS_GRAD_DIFF:
+            _add_gradient_hessian(dF0, z, n, t, p, g0, tau, Hi)
+        else:
+            _stencil(z, _H_HESS, ia, ib, ha, hb)
+            _values_F0(F0, z, n, t, p, ia, ib, ha, hb, vals)
+            _add_hessian(vals, ha, z.size, tau, Hi)
+    if wh.size:
+        _owned(_call(h, z, n, t, p, xc, uc), ch)
+        _penalty_jacobian(h, dh, cmode & 2, z, n, t, p, ch, Jh)
+        _add_gauss_newton(ch, Jh, wh, False, tau, Hi)
+    if wg.size:
+        _owned(_call(g, z, n, t, p, xc, uc), cg)
+        _penalty_jacobian(g, dg, cmode & 1, z, n, t, p, cg, GZi)
+        _add_gauss_newton(cg, GZi, wg, True, tau, Hi)
+        G0i[:] = cg
+
+
+@njit
+def _stage_range(F0, g, h, dF0, d2F0, dg, dh, hmode, cmode, wg, wh, p_in, has_F0, tau, Xs, U,
+                 XJ, UJ, HZ, G0, GZ, lo, hi, status, catch):
+    """Steps ``lo..hi-1`` of :func:`stage_hessians` with their own scratch and copy of
+    ``p``. ``status[i]``: 1 where a callable raised (only with ``catch``; else the
+    exception propagates), 2 where the model or ``XJ[i], UJ[i]`` is not finite."""
+    if hi <= lo:
+        return
+    m = U.shape[1]
+    n = Xs.shape[1]
+    nv = n + m
+    p = p_in.copy()              # the callables get a private copy, as in _kernels
+    ia, ib, ha, hb, vals = _stencil_arrays(nv if hmode == HESS_DIFF2 else 0)
+    # constraint values are owned (ch, cg): a result may alias the scratch
+    scratch = (np.empty(nv), np.empty(n), np.empty(m), ia, ib, ha, hb, vals,
+               np.empty((wh.size, nv)), np.empty(wh.size), np.empty(wg.size), np.empty(nv))
+    for i in range(lo, hi):
+        status[i] = 0
+        if catch:
+            try:
+                _stage_point(F0, g, h, dF0, d2F0, dg, dh, hmode, cmode, wg, wh, p, has_F0,
+                             tau, i, Xs, U, scratch, HZ[i], G0[i], GZ[i])
+            except Exception:  # the caller replays the step serially for the message
+                status[i] = 1
+                continue
+        else:
+            _stage_point(F0, g, h, dF0, d2F0, dg, dh, hmode, cmode, wg, wh, p, has_F0, tau,
+                         i, Xs, U, scratch, HZ[i], G0[i], GZ[i])
+        if not (_finite(XJ[i]) and _finite(UJ[i]) and _finite(HZ[i])):
+            status[i] = 2
+            if not catch:
+                return
+
+
+_STAGE_SIG = (SCALAR_FN, VECTOR_FN, VECTOR_FN, VECTOR_FN, JACOBIAN_FN, JACOBIAN_FN,
+              JACOBIAN_FN, int64, int64, RVEC, RVEC, RVEC, int64, float64, MAT, MAT, _T3, _T3,
+              _T3, MAT, _T3)
+
+
+@njit(int64(*_STAGE_SIG), cache=True)
+def stage_hessians(F0, g, h, dF0, d2F0, dg, dh, hmode, cmode, wg, wh, p_in, has_F0, tau, Xs,
+                   U, XJ, UJ, HZ, G0, GZ):
     """Hessians ``HZ[i]`` (nv x nv) of the stage costs ``tau F`` along a trajectory (``k = 1``).
 
     ``tau (F0_zz + 2 K_h h_z^T h_z + 2 K_g g_z^T g_z [g >= 0])``: the plain
     running cost by ``hmode``: the user's ``d2F0`` (:data:`HESS_EXACT`), forward
     differences of the user's gradient ``dF0`` (:data:`HESS_GRAD_DIFF`) or second
     differences of ``F0`` (:data:`HESS_DIFF2`); the penalties of eq. (8) by their
-    Gauss–Newton terms. The inequalities and their Jacobians go to ``G0[i]``
-    (n_g) and ``GZ[i]`` (n_g x nv) for the active-set prediction of
-    :func:`riccati`. Returns -1, or the first step at which these or the basic
-    Jacobians ``XJ[i], UJ[i]`` are not finite.
+    Gauss–Newton terms, with the constraints' exact Jacobians where ``cmode`` says
+    (bit 1: ``dg``, bit 2: ``dh``), else their forward differences. The
+    inequalities and their Jacobians go to ``G0[i]`` (n_g) and ``GZ[i]``
+    (n_g x nv) for the active-set prediction of :func:`riccati`. Returns -1, or
+    the first step at which these or the basic Jacobians ``XJ[i], UJ[i]`` are not
+    finite. Serial: a callable's exception propagates with its message
+    (:func:`stage_hessians_parallel` is the fast path).
     """
-    N, m = U.shape
-    n = Xs.shape[1]
-    nv = n + m
-    p = p_in.copy()              # the callables get a private copy, as in _kernels
-    z = np.empty(nv)
-    xw, uw = z[:n], z[n:]
-    xc, uc = np.empty(n), np.empty(m)
-    ia, ib, ha, hb, vals = _stencil_arrays(nv)
-    Jh = np.empty((wh.size, nv))
-    ch = np.empty(wh.size)      # constraint values, owned: a result may alias the scratch
-    cg = np.empty(wg.size)
-    g0 = np.empty(nv)
+    N = U.shape[0]
+    status = np.zeros(N, np.int64)
+    _stage_range(F0, g, h, dF0, d2F0, dg, dh, hmode, cmode, wg, wh, p_in, has_F0, tau, Xs, U,
+                 XJ, UJ, HZ, G0, GZ, 0, N, status, False)
     for i in range(N):
-        t = i * tau
-        xw[:] = Xs[i]
-        uw[:] = U[i]
-        Hi = HZ[i]
-        Hi[:, :] = 0.0
-        if has_F0:
-            if hmode == HESS_EXACT:
-                _add_exact_hessian(d2F0, z, n, t, p, tau, Hi)
-            elif hmode == HESS_GRAD_DIFF:
-                _add_gradient_hessian(dF0, z, n, t, p, g0, tau, Hi)
-            else:
-                _stencil(z, _H_HESS, ia, ib, ha, hb)
-                _values_F0(F0, z, n, t, p, ia, ib, ha, hb, vals)
-                _add_hessian(vals, ha, nv, tau, Hi)
-        if wh.size:
-            _owned(_call(h, z, n, t, p, xc, uc), ch)
-            _jacobian_vec(h, z, n, t, p, ch, Jh)
-            _add_gauss_newton(ch, Jh, wh, False, tau, Hi)
-        if wg.size:
-            _owned(_call(g, z, n, t, p, xc, uc), cg)
-            _jacobian_vec(g, z, n, t, p, cg, GZ[i])
-            _add_gauss_newton(cg, GZ[i], wg, True, tau, Hi)
-            G0[i] = cg
-        if not (_finite(XJ[i]) and _finite(UJ[i]) and _finite(Hi)):
+        if status[i]:
             return i
     return -1
+
+
+@njit(types.void(*_STAGE_SIG, types.Array(int64, 1, "C"), int64), parallel=True, cache=True)
+def stage_hessians_parallel(F0, g, h, dF0, d2F0, dg, dh, hmode, cmode, wg, wh, p_in, has_F0,
+                            tau, Xs, U, XJ, UJ, HZ, G0, GZ, status, workers):
+    """:func:`stage_hessians` on ``workers`` contiguous blocks of steps in parallel;
+    ``status[i]`` 1 where a callable raised (replay with :func:`stage_hessians` for the
+    message), 2 where not finite, else 0."""
+    N = U.shape[0]
+    for w in prange(workers):
+        _stage_range(F0, g, h, dF0, d2F0, dg, dh, hmode, cmode, wg, wh, p_in, has_F0, tau,
+                     Xs, U, XJ, UJ, HZ, G0, GZ, (w * N) // workers, ((w + 1) * N) // workers,
+                     status, True)
 
 
 @njit(int64(TERMINAL_FN, FINAL_FN, RVEC, RVEC, int64, VEC, MAT), cache=True)
@@ -334,18 +451,22 @@ def terminal_hessian(Phi0, b, wb, p_in, has_Phi0, x, H):
     return -1 if _finite(H) else 0
 
 
-@njit(int64(VEC, float64, _T3, _T3, MAT), cache=True)
-def adjoint_gradient(lamN, tau, XJ, UJ, G):
+@njit(int64(VEC, float64, _T3, _T3, MAT, MAT), cache=True)
+def adjoint_gradient(lamN, tau, XJ, UJ, G, LAM):
     """``G = dJ/du`` (N x m) from the stored Jacobians: the adjoint recursion of
     ``_kernels.adjoint`` for ``k = 1`` with its order of operations, so the
     result is bitwise that of :meth:`Discretization.value_and_gradient`
-    (checked in tests/test_ilqr.py)."""
+    (checked in tests/test_ilqr.py). ``LAM[l] = lam(l+1)``, the costate that
+    multiplies step ``l``'s map (N x n; 0 rows: not kept)."""
     N, n1, m = UJ.shape
     n = n1 - 1
     lam = lamN.copy()
     mu = np.empty(n)
     gx = np.empty(n)
+    keep = LAM.shape[0] > 0
     for l in range(N - 1, -1, -1):
+        if keep:
+            LAM[l] = lam
         for r in range(n):
             mu[r] = tau * lam[r]
         for j in range(n):
@@ -363,6 +484,51 @@ def adjoint_gradient(lamN, tau, XJ, UJ, G):
         if not (_finite(lam) and _finite(G[l])):
             return l
     return -1
+
+
+@njit
+def _newton_range(phi, jac, has_jac, p_in, tau, Xs, U, LAM, HZ, lo, hi, status):
+    """One worker of :func:`newton_hessians`, steps ``lo..hi-1``, its own scratch and
+    copy of ``p``: ``status[i]`` 1 where a callable raised, 2 where ``HZ[i]`` is not
+    finite, else 0."""
+    if hi <= lo:
+        return
+    m = U.shape[1]
+    n = Xs.shape[1]
+    nv = n + m
+    p = p_in.copy()
+    z = np.empty(nv)
+    row0 = np.empty(nv)
+    ia, ib, ha, hb, vals = _stencil_arrays(0 if has_jac else nv)
+    for i in range(lo, hi):
+        status[i] = 0
+        z[:n] = Xs[i]
+        z[n:] = U[i]
+        try:
+            _add_dynamics_hessian(phi, jac, has_jac, LAM[i], z, n, i * tau, p, tau, row0, ia,
+                                  ib, ha, hb, vals, HZ[i])
+        except Exception:  # the caller replays step i
+            status[i] = 1
+            continue
+        if not _finite(HZ[i]):
+            status[i] = 2
+
+
+@njit(types.void(VECTOR_FN, JACOBIAN_FN, int64, RVEC, float64, MAT, MAT, MAT, _T3,
+                 types.Array(int64, 1, "C"), int64), parallel=True, cache=True)
+def newton_hessians(phi, jac, has_jac, p_in, tau, Xs, U, LAM, HZ, status, workers):
+    """``HZ[i] += tau (lam(i+1) . phi)_zz`` at every step, on ``workers`` threads.
+
+    The second-order term of the stagewise Newton method (Pantoja 1988): the
+    Hessian of the discrete Lagrangian with the costates ``LAM[i] = lam(i+1)``
+    of the adjoint sweep (eq. (30)), which are known before the Riccati sweep,
+    so the terms are independent over the steps (DDP's ``V_x(i+1)`` is not:
+    it comes out of the sweep itself). From the exact Jacobian ``jac`` when
+    ``has_jac``, else by second differences of ``lam . phi``."""
+    N = U.shape[0]
+    for w in prange(workers):
+        _newton_range(phi, jac, has_jac, p_in, tau, Xs, U, LAM, HZ, (w * N) // workers,
+                      ((w + 1) * N) // workers, status)
 
 
 @njit
@@ -518,10 +684,10 @@ def _gap_correction(Vx, Vxx, gap, dV):
         dV[2] += Vx[r] * gap[r]
 
 
-@njit(int64(VECTOR_FN, int64, RVEC, float64, float64, MAT, MAT, _T3, _T3, _T3, RVEC, MAT, _T3,
-            VEC, MAT, MAT, _T3, VEC, MAT, MAT, MAT, _T3), cache=True)
-def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN, VxxN, KFF, KFB,
-            dV, LO, HI, GAP, VXX):
+@njit(int64(VECTOR_FN, JACOBIAN_FN, int64, int64, RVEC, float64, float64, MAT, MAT, _T3, _T3,
+            _T3, RVEC, MAT, _T3, VEC, MAT, MAT, _T3, VEC, MAT, MAT, MAT, _T3), cache=True)
+def riccati(phi, jac, has_jac, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN,
+            VxxN, KFF, KFB, dV, LO, HI, GAP, VXX):
     """Backward Riccati sweep of iLQR / DDP for the Euler map ``x+ = x + tau phi``.
 
     With ``A = I + tau X(i)``, ``B = tau U(i)`` (eq. (36)) and the stage cost
@@ -531,7 +697,8 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
         Q_xx = l_xx + A^T V_xx' A,  Q_ux = l_ux + B^T V_xx' A,  Q_uu = l_uu + B^T V_xx' B,
 
     plus, when ``second_order`` (DDP), the Hessian of ``tau V_x'. phi`` by
-    differences. The Levenberg–Marquardt term ``mu tau I`` is added to
+    differences (of the exact Jacobian ``jac`` when ``has_jac``,
+    :func:`_add_dynamics_hessian`). The Levenberg–Marquardt term ``mu tau I`` is added to
     ``Q_uu`` (``mu`` times the L2(0, tf) metric of the controls) and
     ``k = -Q~_uu^-1 Q_u``, ``K = -Q~_uu^-1 Q_ux`` written to ``KFF, KFB``;
     ``V`` is updated with the unregularised ``Q_uu`` (Tassa et al. 2012).
@@ -581,10 +748,8 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
     idx, free, Lf, grad, step, trial = _boxqp.scratch(m if bounded else 0)
     dlo = np.empty(m)
     dhi = np.empty(m)
-    if second_order:
-        ia, ib, ha, hb, vals = _stencil_arrays(nv)
-    else:
-        ia, ib, ha, hb, vals = _stencil_arrays(0)
+    ia, ib, ha, hb, vals = _stencil_arrays(nv if second_order and not has_jac else 0)
+    row0 = np.empty(nv)
     dV[:] = 0.0
     gaps = GAP.shape[0] > 0
     if gaps:
@@ -595,9 +760,8 @@ def riccati(phi, second_order, p_in, tau, mu, Xs, U, XJ, UJ, HZ, wg, G0, GZ, VxN
         if second_order:
             z[:n] = Xs[i]
             z[n:] = U[i]
-            _stencil(z, _H_HESS, ia, ib, ha, hb)
-            _values_w_phi(phi, Vx, z, n, i * tau, p, ia, ib, ha, hb, vals)
-            _add_hessian(vals, ha, nv, tau, H)
+            _add_dynamics_hessian(phi, jac, has_jac, Vx, z, n, i * tau, p, tau, row0, ia, ib,
+                                  ha, hb, vals, H)
         for r in range(n):
             for c in range(n):
                 A[r, c] = tau * XJ[i, r, c]

@@ -98,7 +98,7 @@ from .result import OptimizeResult, Record, make_result, progress_bar
 from .status import Status, zero_gradient_message, zero_gradient_refuted
 from .steps import DIVERGENCE_FACTOR
 
-__all__ = ["ilqr", "ddp", "fddp", "Model"]
+__all__ = ["ilqr", "ddp", "newton", "fddp", "Model", "CURVATURES"]
 
 
 def ilqr(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callback=None,
@@ -155,6 +155,28 @@ def ddp(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callb
     return _solve(disc, u0, "ddp", max_iter, tol, callback, progress, options)
 
 
+def newton(disc: Discretization, u0, max_iter: int = 100, tol: float = 1e-10, callback=None,
+           progress: bool = False, **options) -> OptimizeResult:
+    """As :func:`ilqr`, with the exact Newton step of the discrete problem: the stagewise
+    Newton method (Pantoja 1988; Dunn & Bertsekas 1989).
+
+    ``Q`` gains ``tau sum_r lam_r(i+1) d2 phi_r / dz2`` with the costates ``lam`` of the
+    adjoint sweep (eq. (30)) in place of DDP's ``V_x(i+1)``: the Hessian of the
+    discrete Lagrangian, so with ``mu = 0`` the step is Newton's on ``J(u)``
+    (quadratic convergence near a minimum where that Hessian is positive definite).
+    As the costates are known before the sweep, the second derivatives are computed
+    for all steps at once, in parallel as the Jacobians, from differences of the exact
+    dynamics Jacobian when the problem has one (``1 + n + m`` Jacobian calls per step;
+    else second differences of ``lam . phi``). ``method="newton"`` in the result.
+    """
+    return _solve(disc, u0, "newton", max_iter, tol, callback, progress, options)
+
+
+#: the curvature models of the sweep: dynamics second derivatives dropped (iLQR), weighted
+#: by DDP's value gradient ``V_x(i+1)``, or by the adjoint's costates (stagewise Newton)
+CURVATURES = ("gauss-newton", "ddp", "newton")
+
+
 _DEFAULTS = {"gtol": 0.0, "mu0": 0.0, "mu_min": 1e-6, "mu_max": 1e12, "mu_factor": 2.0,
              "armijo": 1e-4, "max_halvings": 12}
 
@@ -201,17 +223,31 @@ class Model:
     """Linearisation of the discrete map along one trajectory, and the Riccati sweep on it
     (public for profiling: ``linearize(trajectory)``, ``sweep(mu)``, ``rollout(alpha, U, X)``)."""
 
-    def __init__(self, disc, second_order):
+    def __init__(self, disc, curvature="gauss-newton"):
         pr = disc.problem
         N, n, m = disc.N, disc.n_x, disc.n_u
-        self.disc, self.second_order = disc, int(second_order)
+        if curvature is False or curvature is True:      # the older second_order flag
+            curvature = CURVATURES[int(curvature)]
+        if curvature not in CURVATURES:
+            raise ValueError(f"curvature must be one of {CURVATURES}, got {curvature!r}")
+        self.disc, self.curvature = disc, curvature
+        self.second_order = int(curvature == "ddp")
+        self.has_jac = int(pr.dynamics_jacobian is not None)
+        # the costates lam(i+1) of every step, for the stagewise Newton terms
+        self.LAM = np.empty((N if curvature == "newton" else 0, n))
+        self.status = np.zeros(N if curvature == "newton" else 0, dtype=np.int64)
         self.fns = pr.functions()            # phi, F0, g, h, Phi0, b, jac (named)
         self.w = (pr.inequality_weight, pr.equality_weight, pr.final_weight)
         self.p, self.tau = pr.params, disc.tau
         self.x0, self.pw, self.wb = pr.x0.copy(), pr.params.copy(), pr.final_weight.copy()
         self.has_F0 = int(pr.running_cost is not None)
         self.has_Phi0 = int(pr.terminal_cost is not None)
-        self.dF0 = pr.derivatives().running_cost_gradient
+        dv = pr.derivatives()
+        self.dF0, self.dg, self.dh = dv.running_cost_gradient, dv.inequality_jacobian, \
+            dv.equality_jacobian
+        self.cmode = ((IK.CMODE_G if pr.inequality_jacobian is not None else 0)
+                      | (IK.CMODE_H if pr.equality_jacobian is not None else 0))
+        self.hstatus = np.zeros(N, dtype=np.int64)
         self.d2F0 = pr.hessian()
         self.hmode = (IK.HESS_EXACT if pr.running_cost_hessian is not None else
                       IK.HESS_GRAD_DIFF if pr.running_cost_gradient is not None else
@@ -240,23 +276,48 @@ class Model:
             XJ, UJ = self.disc.jacobians(tr)         # eq. (36), bitwise the adjoint's
         except NonFiniteError:
             return False
-        if IK.stage_hessians(F0, g, h, self.dF0, self.d2F0, self.hmode, wg, wh, self.p,
-                             self.has_F0, self.tau, tr.x, tr.u, XJ, UJ, self.HZ, self.G0,
-                             self.GZ) >= 0:
+        args = (F0, g, h, self.dF0, self.d2F0, self.dg, self.dh, self.hmode, self.cmode, wg,
+                wh, self.p, self.has_F0, self.tau, tr.x, tr.u, XJ, UJ, self.HZ, self.G0,
+                self.GZ)
+        with self.disc._parallel() as workers:
+            IK.stage_hessians_parallel(*args, self.hstatus, workers)
+        if np.any(self.hstatus == 1):
+            IK.stage_hessians(*args)        # serially: the callable's own exception
+            raise RuntimeError("a callable raised in the parallel stage model but not when "
+                               "replayed serially")
+        if np.any(self.hstatus):
             return False
         xN = tr.x[-1].copy()
         Vx = self.disc.terminal_gradient(xN)
         if IK.terminal_hessian(Phi0, b, wb, self.p, self.has_Phi0, xN, self.Vxx) >= 0:
             return False
-        if IK.adjoint_gradient(Vx, self.tau, XJ, UJ, self.G) >= 0:
+        if IK.adjoint_gradient(Vx, self.tau, XJ, UJ, self.G, self.LAM) >= 0:
+            return False
+        if self.curvature == "newton" and not self._newton_terms(tr):
             return False
         self.tr, self.XJ, self.UJ, self.Vx = tr, XJ, UJ, Vx
         return True
 
+    def _newton_terms(self, tr):
+        """``HZ[i] += tau (lam(i+1) . phi)_zz`` at every step (stagewise Newton); False if
+        not finite. A callable that raises is replayed for the message."""
+        d = self.disc
+        with d._parallel() as workers:
+            IK.newton_hessians(self.fns.dynamics, self.fns.dynamics_jacobian, self.has_jac,
+                               self.p, self.tau, tr.x, tr.u, self.LAM, self.HZ, self.status,
+                               workers)
+        raised = np.flatnonzero(self.status == 1)
+        if raised.size:
+            i = int(raised[0])
+            raise _checks.point_failure(d, "newton hessians", tr.x[i], tr.u[i], float(d.t[i]),
+                                        RuntimeError("newton hessians"))
+        return not np.any(self.status)
+
     def sweep(self, mu):
         """Riccati sweep with regularisation ``mu``; True if every ``Q~_uu`` was pos. definite."""
         tr = self.tr
-        st = IK.riccati(self.fns.dynamics, self.second_order, self.p, self.tau, float(mu), tr.x,
+        st = IK.riccati(self.fns.dynamics, self.fns.dynamics_jacobian, self.has_jac,
+                        self.second_order, self.p, self.tau, float(mu), tr.x,
                         tr.u, self.XJ, self.UJ, self.HZ, self.w[0], self.G0, self.GZ, self.Vx,
                         self.Vxx, self.KFF, self.KFB, self.dV, self.LO, self.HI, self.GAP,
                         self.VXX)
@@ -370,7 +431,7 @@ def _solve(disc, u0, method, max_iter, tol, callback, progress, options):
         tr = disc.trajectory(u)
     except NonFiniteError as exc:
         raise NonFiniteError(f"u0 gives a non-finite cost: {exc}") from exc
-    model = Model(disc, method == "ddp")
+    model = Model(disc, {"ilqr": "gauss-newton"}.get(method, method))
     if not model.linearize(tr):
         raise NonFiniteError("u0 gives non-finite Jacobians or Hessians")
     J, n_eval = tr.cost, 1
@@ -536,7 +597,8 @@ def fddp(disc: Discretization, u0, x_guess=None, max_iter: int = 100, tol: float
         ``accept`` (0.1), ``accept_increase`` (2), ``second_order`` (False: the
         Gauss–Newton sweep of :func:`ilqr`, as Crocoddyl's FDDP; True: that of
         :func:`ddp`, with the dynamics' second derivatives weighted by the gap-corrected
-        ``V_x``) and iLQR's ``gtol``, ``mu0``, ``mu_min``, ``mu_max``, ``mu_factor``,
+        ``V_x``; ``"newton"``: that of :func:`newton`, weighted by the adjoint's costates
+        along the nodes, the multipliers of the multiple-shooting Lagrangian) and iLQR's ``gtol``, ``mu0``, ``mu_min``, ``mu_max``, ``mu_factor``,
         ``max_halvings``.
 
     Returns
@@ -557,10 +619,11 @@ def fddp(disc: Discretization, u0, x_guess=None, max_iter: int = 100, tol: float
             raise ValueError(f"{name} must be a finite float > 0, got {v!r}")
     if not o["accept"] < 1:
         raise ValueError(f"accept must be in (0, 1), got {o['accept']!r}")
-    if not isinstance(o["second_order"], (bool, np.bool_)):
-        raise ValueError(f"second_order must be True or False, got {o['second_order']!r}")
+    so = o["second_order"]
+    if not (isinstance(so, (bool, np.bool_)) or so == "newton"):
+        raise ValueError(f"second_order must be True, False or 'newton', got {so!r}")
     u = _bounds.project(disc.check_u(u0), disc.u_lower, disc.u_upper).copy()
-    model = Model(disc, bool(o["second_order"]))
+    model = Model(disc, "newton" if isinstance(so, str) else bool(so))
     if x_guess is None:
         try:
             tr = disc.trajectory(u)

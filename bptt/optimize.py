@@ -23,7 +23,9 @@ from .steps import StepRule, initial_rate, step_rule
 
 __all__ = ["minimize", "METHODS", "OPTIONS"]
 
-METHODS = tuple(DIRECTIONS) + ("l-bfgs-b", "ilqr", "ddp", "fddp")
+#: the Riccati-sweep methods of :mod:`bptt.ilqr`
+SWEEP_METHODS = ("ilqr", "ddp", "newton", "fddp")
+METHODS = tuple(DIRECTIONS) + ("l-bfgs-b",) + SWEEP_METHODS
 
 #: options of the CG/GD loop (Sec. IV) and their defaults; ``beta`` only for "momentum",
 #: the SuperSAB factors and ``on_increase`` only with ``step="supersab"``
@@ -35,7 +37,7 @@ _ILQR = ("tol", "mu0", "mu_min", "mu_max", "mu_factor", "armijo", "max_halvings"
 #: method -> the method-specific options it reads (beyond the common ones of :func:`minimize`)
 OPTIONS = {**{m: tuple(k for k in LOOP_DEFAULTS if k != "beta" or m == "momentum")
               for m in DIRECTIONS},
-           "l-bfgs-b": ("maxcor",), "ilqr": _ILQR, "ddp": _ILQR,
+           "l-bfgs-b": ("maxcor",), "ilqr": _ILQR, "ddp": _ILQR, "newton": _ILQR,
            "fddp": _ILQR + ("x_guess", "accept", "accept_increase", "second_order")}
 
 #: what :func:`minimize` needs of ``disc`` (a Discretization, or e.g. HeldControls)
@@ -91,7 +93,7 @@ def _check(disc, method, max_iter, gtol, ftol, window, callback, options):
         raise ValueError(f"ftol must be a finite float >= 0, got {ftol!r}")
     if window is not None and (not _is_int(window) or window < 1):
         raise ValueError(f"window must be a positive integer, got {window!r}")
-    if name in ("ilqr", "ddp", "fddp"):
+    if name in SWEEP_METHODS:
         for k, v in (("ftol", ftol), ("window", window)):
             if v is not None:
                 raise TypeError(f"option {k!r} is not used by method {name!r} (its stopping "
@@ -115,7 +117,7 @@ def _check(disc, method, max_iter, gtol, ftol, window, callback, options):
 
 
 #: methods that honour Problem(u_bounds=...) as bounds
-BOUNDED_METHODS = ("l-bfgs-b", "ilqr", "ddp", "fddp")
+BOUNDED_METHODS = ("l-bfgs-b",) + SWEEP_METHODS
 
 
 def _check_bounds(disc, name):
@@ -160,8 +162,9 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
         (constant ``beta``), ``"gd"`` (eq. (21), beta = 0), or a direction
         rule instance of :mod:`bptt.directions`; beyond the paper,
         ``"l-bfgs-b"`` (scipy's, fed the same gradient), ``"ilqr"`` (Gauss–Newton
-        Riccati sweep on the same Jacobians) and ``"ddp"`` (with the dynamics'
-        second derivatives), both of :mod:`bptt.ilqr`, order 1 only, and ``"fddp"``
+        Riccati sweep on the same Jacobians), ``"ddp"`` (with the dynamics'
+        second derivatives) and ``"newton"`` (stagewise Newton: those weighted by the
+        adjoint's costates), all of :mod:`bptt.ilqr`, order 1 only, and ``"fddp"``
         (feasibility-driven multiple shooting from a state guess ``x_guess``,
         :func:`bptt.ilqr.fddp`).
     max_iter : int
@@ -210,11 +213,11 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
           restarts from ``-g``.
 
         A problem with ``u_bounds`` (:class:`bptt.Problem`) is accepted only by
-        ``"l-bfgs-b"``, ``"ilqr"`` and ``"ddp"``, which keep every iterate in the
+        ``"l-bfgs-b"`` and the sweep methods, which keep every iterate in the
         box; the paper's methods refuse it (they would ignore the bounds: write the
         limits as the penalties of eq. (8) for them).
 
-        ``"l-bfgs-b"``: ``maxcor`` (20). ``"ilqr"``/``"ddp"``: ``tol``, ``mu0``,
+        ``"l-bfgs-b"``: ``maxcor`` (20). ``"ilqr"``/``"ddp"``/``"newton"``: ``tol``, ``mu0``,
         ``mu_min``, ``mu_max``, ``mu_factor``, ``armijo``, ``max_halvings``
         (see :func:`bptt.ilqr.ilqr`); ``"fddp"`` also ``x_guess``, ``accept``,
         ``accept_increase``, ``second_order`` (see :func:`bptt.ilqr.fddp`).
@@ -238,7 +241,7 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
             raise TypeError(f"{nm} is given without design: pass design=[indices of "
                             f"params] too, or drop {nm}")
     _check_bounds(disc, name)
-    if name in ("l-bfgs-b", "ilqr", "ddp", "fddp"):
+    if name == "l-bfgs-b" or name in SWEEP_METHODS:
         return _beyond_the_paper(name, disc, u0, max_iter, gtol, ftol, window, callback,
                                  progress, options)
     o = {**LOOP_DEFAULTS, **options}
@@ -308,7 +311,7 @@ def minimize(disc: Discretization, u0, method="dai-yuan", *, max_iter: int = 400
 
 def _joint(disc, u0, name, method, design, design_bounds, design_scale, kw):
     """Controls and ``p[design]`` together (:class:`bptt.design.JointDesign`)."""
-    if name in ("ilqr", "ddp", "fddp"):
+    if name in SWEEP_METHODS:
         raise ValueError(
             f"method {name!r} cannot optimise design parameters: its Riccati sweep solves "
             f"one quadratic subproblem per step in that step's control, and a parameter "
@@ -335,7 +338,8 @@ def _beyond_the_paper(method, disc, u0, max_iter, gtol, ftol, window, callback, 
                       ftol=0.0 if ftol is None else ftol, window=50 if window is None else window,
                       callback=callback, progress=progress, **options)
     from . import ilqr
-    solver = {"ilqr": ilqr.ilqr, "ddp": ilqr.ddp, "fddp": ilqr.fddp}[method]
+    solver = {"ilqr": ilqr.ilqr, "ddp": ilqr.ddp, "newton": ilqr.newton,
+              "fddp": ilqr.fddp}[method]
     return solver(disc, u0, max_iter=max_iter, callback=callback, progress=progress, gtol=gtol,
                   **options)
 

@@ -281,6 +281,40 @@ def test_setting_without_driver_lag_is_the_papers_driver():
     assert np.allclose(df[True], 2.0 * (1 - (1 - TC / man.T_steer) ** i), rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.parametrize("actuators, task", [("ARS+TVD", "tracking"), ("driver", "roll")])
+def test_limits_as_bounds_pose_the_same_cost_inside_them(actuators, task):
+    """Setting(limits="box"): the actuator limits become u_bounds (|u0| <= 5 deg, 10 deg for
+    the driver; |u1| <= 1.5 kN m), the limit penalties go (the corridor of the roll task
+    stays), and inside the limits the cost is the penalty problem's to round-off; the
+    paper's methods refuse the bounded problem, the bounded ones keep every iterate inside."""
+    from bptt.study.case import N as NC, Setting, build
+    s = Setting()
+    t = s.t
+    df = None if actuators == "driver" else np.radians(2.0) * np.sin(2 * np.pi * t[:-1] / 6.0)
+    XR, YR = s.manoeuvre.reference(t)
+    ref = None if task == "roll" else {"t": t, "X": XR, "Y": YR}
+    pen = build(Setting(), actuators, 1.0, task, df, ref)
+    box = build(Setting(limits="box"), actuators, 1.0, task, df, ref)
+    lim = 10.0 if actuators == "driver" else 5.0
+    np.testing.assert_array_equal(box.u_lower[0], [-lim, -1.5])
+    np.testing.assert_array_equal(box.u_upper[-1], [lim, 1.5])
+    assert pen.u_lower is None
+    assert box.problem.n_g == (2 if task == "roll" else 0)
+    assert pen.problem.n_g == box.problem.n_g + 4
+    r = np.random.default_rng(4)
+    inside = np.clip(r.standard_normal((NC, 2)) * [3.0, 1.0], box.u_lower, box.u_upper)
+    assert abs(box.cost(inside) - pen.cost(inside)) <= 1e-14 * abs(pen.cost(inside))
+    outside = inside.copy()
+    outside[100] = [lim + 1.0, 0.0]
+    assert pen.cost(outside) > box.cost(outside)      # the penalty sees it, the box does not
+    with pytest.raises(ValueError, match="does not honour the problem's u_bounds"):
+        bptt.minimize(box, inside, method="dai-yuan", max_iter=1)
+    res = bptt.minimize(box, outside, method="ilqr", max_iter=3)
+    assert np.all(res.u >= box.u_lower) and np.all(res.u <= box.u_upper)
+    with pytest.raises(ValueError, match="limits must be one of"):
+        Setting(limits="hard")
+
+
 # -- the manoeuvre protocol, proved on a manoeuvre that is not the paper's: a steady turn.
 #    Everything a new manoeuvre needs is in this block (in the package it would be one
 #    module of bptt/study/manoeuvres/ and one row of bptt.study.case.CASES).

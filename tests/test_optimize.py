@@ -273,7 +273,7 @@ def test_nonfinite_cost_at_u0_raises():
 
 # ---------------------------------------------------------------- bad input
 @pytest.mark.parametrize("kw, match", [
-    ({"method": "newton"}, "method"),
+    ({"method": "bfgs"}, "method"),
     ({"method": "DY"}, "method"),
     ({"step": "armijo"}, "step"),
     ({"on_increase": "ignore"}, "on_increase"),

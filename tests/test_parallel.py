@@ -226,10 +226,15 @@ def test_manoeuvre_derivatives_match_central_differences(lag):
     r = np.random.default_rng(11 + lag)
     pairs = [(M.tracking_cost, M.tracking_cost_gradient), (M.roll_cost, M.roll_cost_gradient),
              (M.control_bounds, M.control_bounds_jacobian),
-             (M.corridor_and_bounds, M.corridor_and_bounds_jacobian)]
+             (M.corridor_and_bounds, M.corridor_and_bounds_jacobian),
+             (M.corridor, M.corridor_jacobian),
+             (M.tracking_cost_gradient, M.tracking_cost_hessian),
+             (M.roll_cost_gradient, M.roll_cost_hessian)]
     if lag:
         pairs += [(M.driver_tracking_cost, M.driver_tracking_cost_gradient),
-                  (M.driver_roll_cost, M.driver_roll_cost_gradient)]
+                  (M.driver_roll_cost, M.driver_roll_cost_gradient),
+                  (M.driver_tracking_cost_gradient, M.driver_tracking_cost_hessian),
+                  (M.driver_roll_cost_gradient, M.driver_roll_cost_hessian)]
     for X in (10.0, 60.0, 65.9, 66.1, 80.0, 130.0):
         x = d.problem.x0 + 0.1 * r.standard_normal(n)
         x[M.IX], x[M.IY] = X, 2.0 + r.standard_normal()

@@ -170,10 +170,14 @@ class Setting:
     parallel Jacobians; None: numba's thread count; results are bitwise the same).
     ``driver_lag``: the driver steers through the lag and rate cost of chapter 6
     (:func:`~bptt.study.manoeuvres.driver_rhs`); False: the paper's driver, whose
-    ``u[0]`` is the front road-wheel angle itself and whose cost is (40) alone."""
+    ``u[0]`` is the front road-wheel angle itself and whose cost is (40) alone.
+    ``limits``: the actuator limits as the penalties of eq. (8) (``"penalty"``, the
+    paper's) or as bounds on the controls (``"box"``, beyond the paper: for the bounded
+    Riccati sweeps and L-BFGS-B, :meth:`bptt.study.manoeuvres.Manoeuvre.problem`)."""
 
     def __init__(self, iterations=400, beta_max=1.0, manoeuvre=None, vehicle_params=None,
-                 order=1, jacobian="analytic", threads=None, driver_lag=True):
+                 order=1, jacobian="analytic", threads=None, driver_lag=True,
+                 limits="penalty"):
         self.iterations = iterations
         self.beta_max = beta_max
         self.manoeuvre = manoeuvre or DoubleLaneChange()
@@ -182,6 +186,7 @@ class Setting:
         self.jacobian = jacobian
         self.threads = threads
         self.driver_lag = bool(driver_lag)
+        self.limits = self.manoeuvre.check_limits(limits)
         self.t = np.arange(N + 1) * TAU
 
     def manoeuvre_for(self, actuators, manoeuvre=None):
@@ -224,7 +229,8 @@ def build(setting: Setting, actuators, mu, task, delta_f, ref, exit=True, manoeu
     # the exact derivatives only when asked for (compiling jac10 cold takes seconds)
     exact = setting.jacobian == "analytic"
     r = (None, None, None) if ref is None else (ref["t"], ref["X"], ref["Y"])
-    prob = man.problem(rhs, x0, TF, p, task, *r, exit=exit, exact=exact)
+    prob = man.problem(rhs, x0, TF, p, task, *r, exit=exit, exact=exact,
+                       limits=setting.limits)
     return discretize(prob, N, order=setting.order, jacobian=setting.jacobian,
                       threads=setting.threads)
 

@@ -78,7 +78,7 @@ def _overhead(repeats=200):
     wg, wh = m.w[0], m.w[1]
 
     def c0():
-        IK.adjoint_gradient(m.Vx, m.tau, m.XJ, m.UJ, m.G)
+        IK.adjoint_gradient(m.Vx, m.tau, m.XJ, m.UJ, m.G, m.LAM)
 
     def c1():
         IK.rollout(phi, m.p, tr.x[0].copy(), m.tau, 1.0, tr.u, tr.x, m.KFF, m.KFB, U, X, m.LO, m.HI)

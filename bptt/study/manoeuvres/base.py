@@ -87,10 +87,30 @@ class Manoeuvre:
         variant for :meth:`lagged` dynamics (a state appended)."""
         raise NotImplementedError
 
-    def constraints(self, task):
+    def running_cost_hessian(self, task, lag=False):
+        """The exact second derivatives in ``[x; u]`` of :meth:`running_cost` (for the
+        Riccati sweeps' stage model, ``Problem(running_cost_hessian=)``), or None: those
+        methods then take differences of the gradient."""
+        return None
+
+    #: how the control limits are posed: penalties of eq. (8) (the paper) or bounds
+    LIMITS = ("penalty", "box")
+
+    def check_limits(self, limits):
+        if limits not in self.LIMITS:
+            raise ValueError(f"limits must be one of {self.LIMITS}, got {limits!r}")
+        return limits
+
+    def constraints(self, task, limits="penalty"):
         """``(g, dg, weights)`` of the path inequalities ``g <= 0`` (eq. (4)), or
-        ``(None, None, 0.0)``."""
+        ``(None, None, 0.0)``; with ``limits="box"`` without the control limits (then
+        :meth:`control_limits`)."""
+        self.check_limits(limits)
         return None, None, 0.0
+
+    def control_limits(self):
+        """``(lo, hi)`` of the controls (``n_u`` each) for ``limits="box"``, or None."""
+        return None
 
     def final(self, task, exit=True):
         """``(phi, weight)`` of the final conditions ``phi(x(t_f)) = 0`` (eq. (5)), or
@@ -103,12 +123,20 @@ class Manoeuvre:
         return None
 
     def problem(self, dynamics, x0, tf, vehicle_params, task, t_ref=None, X_ref=None,
-                Y_ref=None, exit=True, exact=True) -> Problem:
+                Y_ref=None, exit=True, exact=True, limits="penalty") -> Problem:
         """The :class:`bptt.Problem` of ``task`` for the car ``dynamics`` (``rhs10``, its
         exact Jacobian ``jac10`` and parameter Jacobian ``jac10_params`` of the design
         parameters ``DESIGN_PARAMS`` attached, or a :meth:`lagged` variant) from ``x0``;
-        ``exact=False``: no derivative callables (finite differences only)."""
+        ``exact=False``: no derivative callables (finite differences only).
+        ``limits``: the control limits as penalties of eq. (8) (``"penalty"``, the
+        paper's) or as ``u_bounds`` (``"box"``: kept exactly by the bounded solvers; the
+        paper's CG methods refuse such a problem)."""
         self.check_task(task)
+        box = self.check_limits(limits) == "box"
+        u_bounds = self.control_limits() if box else None
+        if box and u_bounds is None:
+            raise ValueError(f"{type(self).__name__} declares no control limits for "
+                             f"limits='box'")
         vp = vehicle_params_array(vehicle_params)
         p = np.concatenate([vp, self.block(tf, t_ref, X_ref, Y_ref)])
         lag = self.lagged(dynamics)
@@ -121,11 +149,13 @@ class Manoeuvre:
                 "param_derivative_columns": DESIGN_PARAMS} \
             if exact and dynamics is rhs10 else {}
         F0, dF0 = self.running_cost(task, lag is not None)
-        g, dg, w = self.constraints(task)
+        d2F0 = self.running_cost_hessian(task, lag is not None)
+        g, dg, w = self.constraints(task, limits)
         phi, w_phi = self.final(task, exit)
         if not exact:
-            jac = dF0 = dg = None
+            jac = dF0 = d2F0 = dg = None
         return Problem(dynamics, x0, tf, self.n_u, running_cost=F0, inequality=g,
                        inequality_weight=w, final=phi, final_weight=w_phi, params=p,
                        dynamics_jacobian=jac, running_cost_gradient=dF0,
-                       inequality_jacobian=dg, **pjac)
+                       running_cost_hessian=d2F0, inequality_jacobian=dg, u_bounds=u_bounds,
+                       **pjac)

@@ -35,7 +35,9 @@ __all__ = ["DoubleLaneChange", "reference_Y", "tracking_cost", "roll_cost",
            "driver_tracking_cost", "driver_roll_cost", "steer_signals",
            "tracking_cost_gradient", "roll_cost_gradient", "driver_tracking_cost_gradient",
            "driver_roll_cost_gradient", "control_bounds_jacobian",
-           "corridor_and_bounds_jacobian"]
+           "corridor_and_bounds_jacobian", "tracking_cost_hessian", "roll_cost_hessian",
+           "driver_tracking_cost_hessian", "driver_roll_cost_hessian", "corridor",
+           "corridor_jacobian"]
 
 #: index of the driver's steering state s (appended after the car's 18 states)
 IS = vehicle.layout.N_STATES
@@ -101,7 +103,9 @@ class DoubleLaneChange(Manoeuvre):
     - effort weights ``R = 1e-4`` per unit^2 s: tiny, only to make the optimum
       unique where the tracking error does not depend on a control.
     - bounds: ``|delta_r| <= 5`` deg, ``|dT| <= 1.5`` kN m, ``|delta_f| <= 10`` deg
-      (judged from typical ARS and TVD hardware), as penalties with weight 1e3.
+      (judged from typical ARS and TVD hardware), as penalties with weight 1e3
+      (eq. (8), the paper's form), or with ``limits="box"`` as bounds on the controls
+      (``Problem(u_bounds=)``, for the bounded Riccati sweeps and L-BFGS-B).
     """
     U0: float = 22.0
     Y_max: float = 4.0
@@ -169,11 +173,26 @@ class DoubleLaneChange(Manoeuvre):
                 ("roll", True): (driver_roll_cost, driver_roll_cost_gradient)}[
                     self.check_task(task), bool(lag)]
 
-    def constraints(self, task):
+    def running_cost_hessian(self, task, lag=False):
+        return {("tracking", False): tracking_cost_hessian,
+                ("tracking", True): driver_tracking_cost_hessian,
+                ("roll", False): roll_cost_hessian,
+                ("roll", True): driver_roll_cost_hessian}[self.check_task(task), bool(lag)]
+
+    def constraints(self, task, limits="penalty"):
+        box = self.check_limits(limits) == "box"
         if self.check_task(task) == "tracking":
-            return control_bounds, control_bounds_jacobian, self.bound_weight
+            return (None, None, 0.0) if box else \
+                (control_bounds, control_bounds_jacobian, self.bound_weight)
+        if box:
+            return corridor, corridor_jacobian, self.corridor_weight
         w = np.array([self.corridor_weight] * 2 + [self.bound_weight] * 4)
         return corridor_and_bounds, corridor_and_bounds_jacobian, w
+
+    def control_limits(self):
+        """``|u[0]| <= u0_max``, ``|u[1]| <= u1_max`` as ``(lo, hi)``."""
+        hi = np.array([self.u0_max, self.u1_max])
+        return -hi, hi
 
     def final(self, task, exit=True):
         if self.check_task(task) == "roll" and exit:
@@ -269,14 +288,27 @@ def control_bounds(x, u, t, p):
 
 
 @njit(cache=True)
+def _corridor_into(g, x, p, o):
+    yr = _reference_Y(x[IX], p, o)
+    g[0] = x[IY] - (yr + p[o + M_YOFF])
+    g[1] = (yr - p[o + M_YOFF]) - x[IY]
+
+
+@njit(cache=True)
 def corridor_and_bounds(x, u, t, p):
     """Corridor (44) ``|Y - Y_R(X)| <= Y_offset`` and the control bounds: six ``g <= 0``."""
     o = params_end(p)
     g = np.empty(6)
-    yr = _reference_Y(x[IX], p, o)
-    g[0] = x[IY] - (yr + p[o + M_YOFF])
-    g[1] = (yr - p[o + M_YOFF]) - x[IY]
+    _corridor_into(g, x, p, o)
     _bounds_into(g, 2, u, p, o)
+    return g
+
+
+@njit(cache=True)
+def corridor(x, u, t, p):
+    """Corridor (44) alone, two ``g <= 0`` (the control limits kept as bounds)."""
+    g = np.empty(2)
+    _corridor_into(g, x, p, params_end(p))
     return g
 
 
@@ -416,6 +448,61 @@ def driver_roll_cost_gradient(x, u, t, p):
     return _add_rate_gradient(roll_cost_gradient(x, u, t, p), x, u, p, params_end(p))
 
 
+# -- exact second derivatives of the costs above (the stage model of the Riccati sweeps,
+#    Problem(running_cost_hessian=)): the integrands are quadratic in the states they read,
+#    the reference being a function of time
+@njit(cache=True)
+def _effort_hessian_into(H, nx, p, o):
+    H[nx, nx] = 2.0 * p[o + M_RU0]
+    H[nx + 1, nx + 1] = 2.0 * p[o + M_RU1]
+
+
+@njit(cache=True)
+def tracking_cost_hessian(x, u, t, p):
+    """Second derivatives in ``[x; u]`` of :func:`tracking_cost` (constant, diagonal)."""
+    o = params_end(p)
+    H = np.zeros((x.size + 2, x.size + 2))
+    H[IX, IX] = 2.0 * p[o + M_KX]
+    H[IY, IY] = 2.0 * p[o + M_KY]
+    _effort_hessian_into(H, x.size, p, o)
+    return H
+
+
+@njit(cache=True)
+def roll_cost_hessian(x, u, t, p):
+    """Second derivatives in ``[x; u]`` of :func:`roll_cost` (constant, diagonal)."""
+    o = params_end(p)
+    H = np.zeros((x.size + 2, x.size + 2))
+    H[IPHI, IPHI] = 2.0 * p[o + M_KPHI]
+    _effort_hessian_into(H, x.size, p, o)
+    return H
+
+
+@njit(cache=True)
+def _add_rate_hessian(H, x, p, o):
+    # R_rate ((u[0] - s) / T_steer)^2 in (s, u[0])
+    T = p[o + M_TSTEER]
+    c = 2.0 * p[o + M_RRATE] / (T * T)
+    j = x.size
+    H[j, j] += c
+    H[IS, IS] += c
+    H[j, IS] -= c
+    H[IS, j] -= c
+    return H
+
+
+@njit(cache=True)
+def driver_tracking_cost_hessian(x, u, t, p):
+    """Second derivatives in ``[x; u]`` of :func:`driver_tracking_cost`."""
+    return _add_rate_hessian(tracking_cost_hessian(x, u, t, p), x, p, params_end(p))
+
+
+@njit(cache=True)
+def driver_roll_cost_hessian(x, u, t, p):
+    """Second derivatives in ``[x; u]`` of :func:`driver_roll_cost`."""
+    return _add_rate_hessian(roll_cost_hessian(x, u, t, p), x, p, params_end(p))
+
+
 @njit(cache=True)
 def _bounds_jacobian_into(J, j, nx):
     J[j, nx] = 1.0
@@ -435,8 +522,22 @@ def control_bounds_jacobian(x, u, t, p):
 @njit(cache=True)
 def corridor_and_bounds_jacobian(x, u, t, p):
     """``[dg/dx, dg/du]`` of :func:`corridor_and_bounds`."""
-    o = params_end(p)
     J = np.zeros((6, x.size + 2))
+    _corridor_jacobian_into(J, x, p, params_end(p))
+    _bounds_jacobian_into(J, 2, x.size)
+    return J
+
+
+@njit(cache=True)
+def corridor_jacobian(x, u, t, p):
+    """``[dg/dx, dg/du]`` of :func:`corridor`."""
+    J = np.zeros((2, x.size + 2))
+    _corridor_jacobian_into(J, x, p, params_end(p))
+    return J
+
+
+@njit(cache=True)
+def _corridor_jacobian_into(J, x, p, o):
     X0, sigma, eps = p[o + M_X0], p[o + M_SIGMA], p[o + M_EPS]
     z = abs((x[IX] - X0) / sigma)
     dyr = 0.0
@@ -447,13 +548,11 @@ def corridor_and_bounds_jacobian(x, u, t, p):
     J[0, IY] = 1.0
     J[1, IX] = dyr
     J[1, IY] = -1.0
-    _bounds_jacobian_into(J, 2, x.size)
-    return J
 
 
 def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: DoubleLaneChange,
                     task: str = "tracking", t_ref=None, X_ref=None, Y_ref=None,
-                    exit: bool = True, exact: bool = True) -> Problem:
+                    exit: bool = True, exact: bool = True, limits: str = "penalty") -> Problem:
     """Assemble a :class:`Problem` for the vehicle (:meth:`Manoeuvre.problem`).
 
     ``dynamics``: :func:`bptt.vehicle.rhs10` (exact Jacobian ``jac10`` attached), or
@@ -467,6 +566,7 @@ def vehicle_problem(dynamics, x0, tf, vehicle_params: np.ndarray, manoeuvre: Dou
     ``exact``: attach the exact derivatives for ``jacobian="analytic"`` (the
     dynamics' Jacobian, the running cost's gradient and the constraints' Jacobian);
     False for finite differences only (nothing more to compile).
+    ``limits``: the control limits as penalties (``"penalty"``) or bounds (``"box"``).
     """
     return manoeuvre.problem(dynamics, x0, tf, vehicle_params, task, t_ref, X_ref, Y_ref,
-                             exit=exit, exact=exact)
+                             exit=exit, exact=exact, limits=limits)
