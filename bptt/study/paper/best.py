@@ -12,7 +12,8 @@ path), and tries to beat each converged cost: L-BFGS-B run on far longer
 Riccati sweeps on the same Jacobians, :mod:`bptt.ilqr`), Dai–Yuan + SuperSAB
 run on from the converged control, and L-BFGS-B restarted from ``u = 0``. Writes
 ``best_known.json`` (per case: the cost it started from, the best found and by
-which run) and adds ``best_known_cost`` / ``gap`` to ``results.json``.
+which run; tries added by :mod:`bptt.study.paper.second_order` are kept) and adds
+``best_known_cost`` / ``gap`` to ``results.json``.
 ``--formulation`` (:func:`formulation_study`) needs no stored run.
 """
 
@@ -56,6 +57,7 @@ def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, cases=None,
     results, recs = store.load(out)
     best = {"runs": {"lbfgs_iter": lbfgs_iter, "ilqr_iter": ilqr_iter, "dy_iter": dy_iter},
             "cases": {}}
+    before = st.read_json("best_known.json")["cases"] if "best_known.json" in st else {}
     for c, disc in _problems(results, recs, cases):
         name = c.name
         u = np.ascontiguousarray(recs[name]["u"], float)
@@ -76,6 +78,10 @@ def study(out="results", lbfgs_iter=1500, ilqr_iter=10, dy_iter=300, cases=None,
         # a restart: the problems are not convex (warm starts can sit in another basin)
         r0 = minimize(disc, np.zeros_like(u), method="l-bfgs-b", max_iter=lbfgs_iter)
         tries["l-bfgs-b from u = 0"] = r0.cost
+        # tries that other studies added (bptt.study.paper.second_order) stay
+        own = set(tries)
+        tries.update({k: v for k, v in before.get(name, {}).get("tries", {}).items()
+                      if k not in own})
         by = min(tries, key=tries.get)
         best["cases"][name] = {"start_cost": start, "best_cost": float(tries[by]), "by": by,
                                "tries": {k: float(v) for k, v in tries.items()},
