@@ -52,6 +52,15 @@ def _call_x(fn, x, p, xc):
     return fn(xc, p)
 
 
+@njit(inline="always")
+def _forward_step(z, j):
+    """Bump ``z[j]`` by the first-difference step ``sqrt(eps) max(1, |z_j|)``; returns the
+    old value (to restore) and the representable step ``(z_j + h) - z_j``."""
+    v = z[j]
+    z[j] = v + _H_JAC * max(1.0, abs(v))
+    return v, z[j] - v
+
+
 @njit
 def _stencil(z, scale_h, ia, ib, ha, hb):
     """Points of the forward second-difference stencil around ``z``.
@@ -156,9 +165,7 @@ def _add_jacobian_hessian(jac, w, z, n, t, p, scale, row0, H):
             acc += w[r] * J[r, c]
         row0[c] = acc
     for j in range(nv):
-        v = z[j]
-        z[j] = v + _H_JAC * max(1.0, abs(v))
-        hh = z[j] - v
+        v, hh = _forward_step(z, j)
         Jj = _call(jac, z, n, t, p, xc, uc)
         z[j] = v
         if Jj.shape[0] != n or Jj.shape[1] != nv:
@@ -204,9 +211,7 @@ def _add_gradient_hessian(dF0, z, n, t, p, g0, scale, H):
         raise ValueError("running_cost_gradient returned an array of the wrong length")
     g0[:] = g
     for j in range(nv):
-        v = z[j]
-        z[j] = v + _H_JAC * max(1.0, abs(v))
-        hh = z[j] - v
+        v, hh = _forward_step(z, j)
         g = _call(dF0, z, n, t, p, xc, uc)
         z[j] = v
         if g.size != nv:
@@ -250,9 +255,7 @@ def _jacobian_vec(c, z, n, t, p, c0, Jc):
     """Forward-difference Jacobian (n_c x nv) of a penalty vector ``c(x, u, t)``."""
     xc, uc = np.empty(n), np.empty(z.size - n)
     for j in range(z.size):
-        v = z[j]
-        z[j] = v + _H_JAC * max(1.0, abs(v))
-        hh = z[j] - v
+        v, hh = _forward_step(z, j)
         cj = _call(c, z, n, t, p, xc, uc)
         z[j] = v
         _check_length(c0, cj, Jc)
@@ -265,9 +268,7 @@ def _jacobian_final(b, x, p, c0, Jc):
     """Forward-difference Jacobian (n_b x n) of the final conditions ``b(x)``."""
     xc = np.empty(x.size)
     for j in range(x.size):
-        v = x[j]
-        x[j] = v + _H_JAC * max(1.0, abs(v))
-        hh = x[j] - v
+        v, hh = _forward_step(x, j)
         cj = _call_x(b, x, p, xc)
         x[j] = v
         _check_length(c0, cj, Jc)

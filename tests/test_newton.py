@@ -10,21 +10,12 @@ import bptt
 from bptt import _ilqr_kernels as IK
 from bptt.ilqr import Model, ddp, ilqr, newton
 from conftest import make_nonlinear, nl_jacobian
-
-
-@njit(cache=True)
-def nl_running_gradient(x, u, t, p):
-    d = np.empty(5)
-    d[0] = 2.0 * x[0] + 0.05 * x[2] * u[1]
-    d[1] = x[1]
-    d[2] = 0.2 * np.cos(t) + 0.05 * x[0] * u[1]
-    d[3] = 0.2 * u[0]
-    d[4] = 0.2 * u[1] + 0.05 * x[0] * x[2]
-    return d
+from test_gradient import nl_equality_jacobian, nl_inequality_jacobian, nl_running_gradient
 
 
 @njit(cache=True)
 def nl_running_hessian(x, u, t, p):
+    """Second derivatives of conftest.nl_running (its gradient: test_gradient's)."""
     H = np.zeros((5, 5))
     H[0, 0], H[1, 1], H[3, 3], H[4, 4] = 2.0, 1.0, 0.2, 0.2
     H[0, 2] = H[2, 0] = 0.05 * u[1]
@@ -164,7 +155,7 @@ def test_parallel_stage_model_is_bitwise_the_serial():
         for workers in (0, 1, 2):
             HZ, G0, GZ = np.empty_like(m.HZ), np.zeros_like(m.G0), np.zeros_like(m.GZ)
             args = (fns.running_cost, fns.inequality, fns.equality, m.dF0, m.d2F0,
-                    _dg, _dh, m.hmode, cmode, m.w[0], m.w[1], m.p, 1, d.tau, tr.x, tr.u, XJ,
+                    nl_inequality_jacobian, nl_equality_jacobian, m.hmode, cmode, m.w[0], m.w[1], m.p, 1, d.tau, tr.x, tr.u, XJ,
                     UJ, HZ, G0, GZ)
             if workers == 0:
                 assert IK.stage_hessians(*args) == -1
@@ -179,21 +170,6 @@ def test_parallel_stage_model_is_bitwise_the_serial():
     for H, G in outs[4:]:
         np.testing.assert_array_equal(H, outs[3][0])
     assert np.max(np.abs(outs[3][0] - outs[0][0])) <= 1e-6 * np.max(np.abs(outs[0][0]))
-
-
-@njit(cache=True)
-def _dg(x, u, t, p):
-    J = np.zeros((2, 5))
-    J[0, 0] = 1.0
-    J[1, 3] = 1.0
-    return J
-
-
-@njit(cache=True)
-def _dh(x, u, t, p):
-    J = np.zeros((1, 5))
-    J[0, 0], J[0, 1], J[0, 4] = x[1], x[0], -0.1
-    return J
 
 
 @njit(cache=True)

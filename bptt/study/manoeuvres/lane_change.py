@@ -512,28 +512,32 @@ def _bounds_jacobian_into(J, j, nx):
 
 
 @njit(cache=True)
+def _constraints_jacobian(x, p, corridor, bounds):
+    # rows: the corridor's two (if corridor), then the four control bounds (if bounds)
+    J = np.zeros((2 * corridor + 4 * bounds, x.size + 2))
+    if corridor:
+        _corridor_jacobian_into(J, x, p, params_end(p))
+    if bounds:
+        _bounds_jacobian_into(J, 2 * corridor, x.size)
+    return J
+
+
+@njit(cache=True)
 def control_bounds_jacobian(x, u, t, p):
     """``[dg/dx, dg/du]`` of :func:`control_bounds`."""
-    J = np.zeros((4, x.size + 2))
-    _bounds_jacobian_into(J, 0, x.size)
-    return J
+    return _constraints_jacobian(x, p, 0, 1)
 
 
 @njit(cache=True)
 def corridor_and_bounds_jacobian(x, u, t, p):
     """``[dg/dx, dg/du]`` of :func:`corridor_and_bounds`."""
-    J = np.zeros((6, x.size + 2))
-    _corridor_jacobian_into(J, x, p, params_end(p))
-    _bounds_jacobian_into(J, 2, x.size)
-    return J
+    return _constraints_jacobian(x, p, 1, 1)
 
 
 @njit(cache=True)
 def corridor_jacobian(x, u, t, p):
     """``[dg/dx, dg/du]`` of :func:`corridor`."""
-    J = np.zeros((2, x.size + 2))
-    _corridor_jacobian_into(J, x, p, params_end(p))
-    return J
+    return _constraints_jacobian(x, p, 1, 0)
 
 
 @njit(cache=True)
