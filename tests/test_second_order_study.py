@@ -115,3 +115,21 @@ def test_runs_table_is_consistent():
     for run in SO.RUNS.values():
         assert run.limits in ("penalty", "box") and run.start in ("zero", "fig1")
         assert (run.method == "fddp") == bool(run.options())
+
+
+def test_gaps_and_table_read_the_traces_against_the_given_best():
+    rows = {"setting": {"runs": {"ilqr_box": "x", "ddp_box": "y"}, "budget_s": 1.0,
+                        "run_for_s": 2.0},
+            "cases": {"fig2": {"runs": {
+                "ilqr_box": {"trace_t": [0.5, 1.5], "trace_cost": [3.0, 2.02],
+                             "cost_at_budget": 3.0, "cost": 2.02, "n_iter": 2,
+                             "status": "callback"},
+                "ddp_box": {"trace_t": [0.4, 0.9], "trace_cost": [2.5, 2.0],
+                            "cost_at_budget": 2.0, "cost": 2.0, "n_iter": 2,
+                            "status": "converged"}}}}}
+    g = SO.gaps(rows, {"fig2": 2.0})["fig2"]
+    assert g["ilqr_box"]["at_budget"] == 0.5 and abs(g["ilqr_box"]["end"] - 0.01) < 1e-15
+    assert g["ilqr_box"]["t_within"] is None          # 1 % above: never within 0.5 %
+    assert g["ddp_box"]["t_within"] == 0.9 and g["ddp_box"]["end"] == 0.0
+    t = SO.table(rows, {"fig2": 2.0})
+    assert "| fig2 | 2 | 50 % · never · 1.00 % | 0.000 % · 0.9 s · 0.000 % |" in t

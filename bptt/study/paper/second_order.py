@@ -238,10 +238,16 @@ def table(rows, best):
                 cells.append("–")
                 continue
             t = "never" if r["t_within"] is None else f"{r['t_within']:.1f} s"
-            cells.append(f"{100 * r['at_budget']:.2f} % · {t} · {100 * r['end']:.3f} %")
+            cells.append(f"{_pct(r['at_budget'])} · {t} · {_pct(r['end'])}")
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out) + (f"\n\nEach cell: gap after {b:g} s · time to within "
                              f"{100 * WITHIN:g} % · gap after {T:g} s (or at convergence).")
+
+
+def _pct(gap):
+    """A gap as a percentage, with the digits its size warrants."""
+    g = 100.0 * gap
+    return f"{g:.0f} %" if abs(g) >= 10 else f"{g:.2f} %" if abs(g) >= 0.1 else f"{g:.3f} %"
 
 
 def plot(rows, best, axes, floor=1e-5):
