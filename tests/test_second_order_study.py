@@ -29,7 +29,7 @@ def test_a_lower_cost_becomes_the_best_and_replaces_the_studys_earlier_try():
     best = _best_file()
     assert SO._new_bests(best, _rows(0.11))
     c = best["cases"]["fig2"]
-    label = SO.TRY_PREFIX + SO.RUNS["ddp_box"].label
+    label = SO.TRY_PREFIX + "ddp_box"
     assert c["best_cost"] == 0.11 and c["by"] == label
     assert c["tries"] == {"a": 0.12, "b": 0.13, label: 0.11}
     assert not SO._new_bests(best, _rows(0.11))          # nothing new

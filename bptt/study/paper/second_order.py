@@ -180,7 +180,7 @@ def study(out="results", budget=3.0, run_for=20.0, cases=None, runs=None, thread
     return rows
 
 
-#: prefix of the tries this study adds to ``best_known.json``
+#: prefix of the tries this study adds to ``best_known.json`` (then the key of :data:`RUNS`)
 TRY_PREFIX = "second order: "
 
 
@@ -194,7 +194,7 @@ def _new_bests(best_file, rows):
         c = best_file["cases"][name]
         key, r = min(row["runs"].items(), key=lambda kv: kv[1]["cost_paper_problem"])
         tries = {k: v for k, v in c["tries"].items() if not k.startswith(TRY_PREFIX)}
-        tries[TRY_PREFIX + RUNS[key].label] = r["cost_paper_problem"]
+        tries[TRY_PREFIX + key] = r["cost_paper_problem"]       # the run's key: short in tables
         by = min(tries, key=tries.get)
         new = {**c, "tries": tries, "best_cost": float(tries[by]), "by": by}
         changed |= new != c
