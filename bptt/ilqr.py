@@ -235,7 +235,6 @@ class Model:
         self.has_jac = int(pr.dynamics_jacobian is not None)
         # the costates lam(i+1) of every step, for the stagewise Newton terms
         self.LAM = np.empty((N if curvature == "newton" else 0, n))
-        self.status = np.zeros(N if curvature == "newton" else 0, dtype=np.int64)
         self.fns = pr.functions()            # phi, F0, g, h, Phi0, b, jac (named)
         self.w = (pr.inequality_weight, pr.equality_weight, pr.final_weight)
         self.p, self.tau = pr.params, disc.tau
@@ -247,7 +246,8 @@ class Model:
             dv.equality_jacobian
         self.cmode = ((IK.CMODE_G if pr.inequality_jacobian is not None else 0)
                       | (IK.CMODE_H if pr.equality_jacobian is not None else 0))
-        self.hstatus = np.zeros(N, dtype=np.int64)
+        # per-step status of the parallel kernels (stage model, Newton terms)
+        self.status = np.zeros(N, dtype=np.int64)
         self.d2F0 = pr.hessian()
         self.hmode = (IK.HESS_EXACT if pr.running_cost_hessian is not None else
                       IK.HESS_GRAD_DIFF if pr.running_cost_gradient is not None else
@@ -280,12 +280,12 @@ class Model:
                 wh, self.p, self.has_F0, self.tau, tr.x, tr.u, XJ, UJ, self.HZ, self.G0,
                 self.GZ)
         with self.disc._parallel() as workers:
-            IK.stage_hessians_parallel(*args, self.hstatus, workers)
-        if np.any(self.hstatus == 1):
+            IK.stage_hessians_parallel(*args, self.status, workers)
+        if np.any(self.status == 1):
             IK.stage_hessians(*args)        # serially: the callable's own exception
             raise RuntimeError("a callable raised in the parallel stage model but not when "
                                "replayed serially")
-        if np.any(self.hstatus):
+        if np.any(self.status):
             return False
         xN = tr.x[-1].copy()
         Vx = self.disc.terminal_gradient(xN)
@@ -598,8 +598,8 @@ def fddp(disc: Discretization, u0, x_guess=None, max_iter: int = 100, tol: float
         Gauss–Newton sweep of :func:`ilqr`, as Crocoddyl's FDDP; True: that of
         :func:`ddp`, with the dynamics' second derivatives weighted by the gap-corrected
         ``V_x``; ``"newton"``: that of :func:`newton`, weighted by the adjoint's costates
-        along the nodes, the multipliers of the multiple-shooting Lagrangian) and iLQR's ``gtol``, ``mu0``, ``mu_min``, ``mu_max``, ``mu_factor``,
-        ``max_halvings``.
+        along the nodes, the multipliers of the multiple-shooting Lagrangian) and iLQR's
+        ``gtol``, ``mu0``, ``mu_min``, ``mu_max``, ``mu_factor``, ``max_halvings``.
 
     Returns
     -------

@@ -136,6 +136,8 @@ def study(out="results", budget=3.0, run_for=20.0, cases=None, runs=None, thread
         # the reference: the best of the other tries (not this study's, which it replaces)
         b = min(v for k, v in best[name]["tries"].items() if not k.startswith(TRY_PREFIX))
         row = {"best_known": b, "runs": {}}
+        # the paper's problem (limits as penalties): inside the limits, the same cost
+        paper = _disc(case, Setting(threads=threads), recs)
         for key in runs:
             run = RUNS[key]
             if run.start == "fig1" and name == "fig1":
@@ -154,8 +156,7 @@ def study(out="results", budget=3.0, run_for=20.0, cases=None, runs=None, thread
             Js = np.array([disc.cost(u) for _, u in trace])
             J0 = float(disc.cost(u0))
             J = float(disc.cost(res.u))
-            # the paper's problem (limits as penalties) gives the same cost inside the limits
-            J_paper = float(_disc(case, Setting(threads=threads), recs).cost(res.u))
+            J_paper = float(paper.cost(res.u))
             hit = np.flatnonzero(Js <= (1.0 + WITHIN) * b)
             J_b = _at(ts, Js, J0, budget)
             row["runs"][key] = {
