@@ -159,9 +159,11 @@ def test_no_import_circle():
 
 #: private names of another package read on purpose, with the reason
 ALLOWED_PRIVATE = {
-    "_dispatch.py": ({"ft._get_wrapper_address", "ft._get_jit_address"},
-                     "numba's address look-ups of first-class function arguments, memoised "
-                     "(numba offers no public hook for them)"),
+    "_dispatch.py": ({"ft._get_wrapper_address", "ft._get_jit_address",
+                      "Dispatcher._reset_overloads", "Dispatcher._numba_type_"},
+                     "numba's type and address look-ups of first-class function arguments, "
+                     "kept while the function's overloads are unchanged (numba offers no "
+                     "public hook for them)"),
 }
 
 

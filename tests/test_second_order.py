@@ -239,6 +239,26 @@ def test_memoised_addresses_are_numbas():
     assert ft._get_jit_address(_raising_dynamics, sig) == \
         ft._get_jit_address.__wrapped__(_raising_dynamics, sig)
     assert d.cost(np.zeros((20, 1))) == bptt.discretize(pr, 20, order=1).cost(np.zeros((20, 1)))
+    # overloads dropped without a recompile: the next look-up compiles afresh, never
+    # returns the freed address
+    _raising_dynamics._reset_overloads()
+    assert not _raising_dynamics.overloads
+    for get in (ft._get_wrapper_address, ft._get_jit_address):
+        assert get(_raising_dynamics, sig) == get.__wrapped__(_raising_dynamics, sig) != 0
+    assert d.cost(np.zeros((20, 1))) == bptt.discretize(pr, 20, order=1).cost(np.zeros((20, 1)))
+
+
+def test_kept_numba_type_is_numbas():
+    """The type kept on a jitted function is the interned object numba builds for it."""
+    from numba import njit, types
+
+    @njit
+    def f(x):
+        return x + 1.0
+
+    assert f._numba_type_ is f._numba_type_ is types.Dispatcher(f)
+    assert f(1.0) == 2.0
+    assert isinstance(f._numba_type_, types.Dispatcher) and f._numba_type_.dispatcher is f
 
 
 def test_fddp_user_exception_is_named():

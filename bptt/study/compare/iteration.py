@@ -62,7 +62,10 @@ def _time_to(solver, d, u0, target, max_iter=200, **kw):
     return hit[0] if hit else None
 
 
-def _overhead(repeats=200):
+def call_overhead(repeats=200):
+    """Microseconds of one kernel call per first-class function argument (the slope of a
+    least-squares line over kernels taking 0, 1 and 4 callables on a one-step grid) and the
+    intercept, with the medians by count."""
     from ... import _ilqr_kernels as IK
     from ... import _kernels as K
     from ...discrete import discretize
@@ -169,7 +172,7 @@ def measure(rounds=5, ipopt=False, out=print):
                                for n in ("lq5", "chain")})
     except TypeError:
         pass
-    res["overhead_us"] = _overhead()
+    res["overhead_us"] = call_overhead()
     res["targets"] = targets
     for row in ROWS:
         out(f"{row}: " + ", ".join(f"{lab} {t * 1e3:.2f} ms" if t else f"{lab} -"
