@@ -126,6 +126,33 @@ def test_kill_and_resume(reference, tmp_path, sig):
     assert_same(load(out), reference)
 
 
+def test_resumed_dependants_replay_their_own_driver(client, tmp_path):
+    """Resumed with several drivers already finished (read back from their files), every
+    dependant replays the steering of the driver at its own speed."""
+    grid = {"name": "two-speeds", "configurations": ["passive", "TVD"], "mu": [0.6],
+            "speed": [18.0, 22.0, 26.0], "manoeuvres": ["dlc"],
+            "method": {"dy_iter": 2, "lbfgs_iter": 2}}
+    out = str(tmp_path / "study")
+    s = run_grid(grid, out, workers=0, **_quiet())
+    assert (s["done"], s["failed"]) == (9, 0)
+    tasks = os.path.join(out, "tasks")
+    for f in os.listdir(tasks):
+        if not f.startswith("driver"):
+            os.remove(os.path.join(tasks, f))
+    s = run_grid(grid, out, client=client, **_quiet())
+    assert (s["skipped"], s["done"], s["failed"]) == (3, 6, 0)
+    ds = load(out)
+    for v in ds.speed.values:
+        own = ds.driver_traj_delta_f.sel(speed=v).values
+        for c in ds.configuration.values:
+            got = ds.traj_delta_f.sel(configuration=c, speed=v, mu=0.6, manoeuvre="dlc").values
+            assert np.array_equal(got, own), (str(c), float(v))
+    # and the same as the uninterrupted in-process run
+    ref = str(tmp_path / "ref")
+    run_grid(grid, ref, workers=0, **_quiet())
+    assert_same(ds, load(ref))
+
+
 def test_half_written_or_corrupt_file_is_not_valid(reference, tmp_path):
     out = str(tmp_path)
     run_grid("tiny", out, workers=0, **_quiet())

@@ -264,7 +264,9 @@ def _run_dask(client, g, out, todo, finished, body, retries, prog, summary):
         elif dep in drivers:
             d = drivers[dep]
         else:
-            d = drivers.setdefault(dep, client.scatter(_dep_entry(finished[dep])))
+            # in a list: a dict given to scatter is a mapping of key -> data, and every
+            # driver's entry would be scattered under the same keys ("arrays", ...)
+            d = drivers.setdefault(dep, client.scatter([_dep_entry(finished[dep])])[0])
         f = client.submit(run_task, spec, d, body, key=f"map-{tid}", pure=False,
                           retries=retries, priority=1 if dep is None else 0)
         if dep is None:
