@@ -296,3 +296,36 @@ def test_projection_schedule():
         pytest.approx(1.0)
     assert project({"d": 0.0}, [("d", 0.0)] * 99, 512, writer_s=0.02)["wall_s"] == \
         pytest.approx(2.0)
+
+
+def test_findings_count_what_the_cells_say():
+    """findings() on a hand-made map: wins, mean and extreme gains, losses, and only the
+    cells where every configuration finished."""
+    import xarray as xr
+
+    from bptt.study.map import figures as F
+    confs = ["passive", "ARS", "TVD"]
+    mu, speed = [0.5, 1.0], [20.0, 30.0]
+    rms = np.array([[[1.0, 2.0], [1.0, 1.0]],          # passive
+                    [[0.5, 1.0], [0.8, 1.2]],          # ARS: gains .5 .5 | .2 -.2
+                    [[0.2, 1.5], [0.9, 0.5]]])         # TVD: gains .8 .25 | .1 .5
+    status = np.full((3, 2, 2), "ok", dtype=object)
+    status[2, 0, 1] = "failed"                          # TVD at (0.5, 30): cell dropped
+    shape = (3, 2, 2, 1)
+    ds = xr.Dataset({"rms_ey_m": (("configuration", "mu", "speed", "manoeuvre"),
+                                  rms.reshape(shape)),
+                     "peak_roll_deg": (("configuration", "mu", "speed", "manoeuvre"),
+                                       np.ones(shape)),
+                     "status": (("configuration", "mu", "speed", "manoeuvre"),
+                                status.reshape(shape).astype(str))},
+                    coords={"configuration": confs, "mu": mu, "speed": speed,
+                            "manoeuvre": ["dlc"]})
+    f = F.findings(ds)["dlc"]
+    assert f["cells"] == 3
+    assert f["wins"] == {"ARS": 1, "TVD": 2}
+    assert f["mean_gain"]["ARS"] == pytest.approx((0.5 + 0.2 - 0.2) / 3)
+    assert f["mean_gain"]["TVD"] == pytest.approx((0.8 + 0.1 + 0.5) / 3)
+    assert f["max_gain"]["TVD"] == pytest.approx((0.8, 0.5, 20.0))
+    assert f["min_gain"]["ARS"] == pytest.approx(-0.2)
+    assert f["losses"] == {"ARS": 1, "TVD": 0}
+    assert f["passive_merit"] == (1.0, 1.0)

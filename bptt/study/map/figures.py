@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["OPERATING_POINTS", "MERIT", "gain", "best_configuration", "heatmaps",
+__all__ = ["OPERATING_POINTS", "MERIT", "gain", "best_configuration", "findings", "heatmaps",
            "tradeoff", "failed_table", "compare"]
 
 #: the paper's two operating points: (manoeuvre, mu, speed, what the paper shows there)
@@ -53,6 +53,40 @@ def best_configuration(ds):
     best = g.max("configuration", skipna=True)
     names = np.where(np.isfinite(best.values), names, "")
     return names, best
+
+
+def findings(ds):
+    """What the map says, per manoeuvre, from the cells where every configuration finished:
+    ``{manoeuvre: {"cells", "wins" {name: cells where it is best}, "mean_gain" {name},
+    "min_gain" {name}, "max_gain" {name: (gain, mu, speed)}, "losses" {name: cells with a
+    gain < 0}, "passive_merit" (min, max) of the passive figure of merit}}``; a manoeuvre
+    with no such cell maps to ``{"cells": 0}``."""
+    g = gain(ds).drop_sel(configuration="passive", errors="ignore")
+    names, best = best_configuration(ds)
+    out = {}
+    for k, man in enumerate(ds.manoeuvre.values):
+        gm = g.sel(manoeuvre=man)
+        full = np.all(np.isfinite(gm.values), axis=0)        # (mu, speed): all finished
+        if not full.any():
+            out[str(man)] = {"cells": 0}
+            continue
+        confs = [str(c) for c in gm.configuration.values]
+        vals = gm.values[:, full]                             # (configuration, cells)
+        mus = np.broadcast_to(ds.mu.values[:, None], full.shape)[full]
+        vs = np.broadcast_to(ds.speed.values[None, :], full.shape)[full]
+        win = names[k][full]
+        merit = ds[MERIT[str(man)]].sel(configuration="passive", manoeuvre=man).values[full]
+        out[str(man)] = {
+            "cells": int(full.sum()),
+            "wins": {c: int(np.sum(win == c)) for c in confs},
+            "mean_gain": {c: float(np.mean(vals[j])) for j, c in enumerate(confs)},
+            "min_gain": {c: float(np.min(vals[j])) for j, c in enumerate(confs)},
+            "max_gain": {c: (float(vals[j].max()), float(mus[vals[j].argmax()]),
+                             float(vs[vals[j].argmax()])) for j, c in enumerate(confs)},
+            "losses": {c: int(np.sum(vals[j] < 0)) for j, c in enumerate(confs)},
+            "passive_merit": (float(merit.min()), float(merit.max())),
+        }
+    return out
 
 
 def heatmaps(ds, manoeuvre, ax_row=None):
