@@ -33,9 +33,11 @@ One iteration
    ``L2(0, tf)`` metric of the controls): feed-forward ``k(i)`` and feedback
    ``K(i)``. ``ilqr`` drops the second derivatives of the dynamics
    (Gauss–Newton on the discrete map); ``ddp`` adds
-   ``tau sum_r V_x,r(i+1) phi_r,zz`` by finite differences
-   (``O((n+m)^2)`` extra dynamics calls per step: worth it when the curvature
-   sits in the dynamics, e.g. a cost linear in the final state).
+   ``tau sum_r V_x,r(i+1) phi_r,zz``: by forward differences of the exact
+   Jacobian when the problem gives one (``n + m + 1`` Jacobian calls per step),
+   else by second differences of ``phi`` (``O((n+m)^2)`` dynamics calls per
+   step); worth it when the curvature sits in the dynamics (a cost linear in the
+   final state; the saturating tyres of the car).
    An inequality that is inactive but that the step ``k(i)`` would violate
    enters that step's model with its Gauss–Newton term
    ``tau K_g (g + g_z dz)^2`` (a predicted active set, as in semismooth
