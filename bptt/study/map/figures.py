@@ -126,21 +126,26 @@ def _edges(x):
 
 
 def tradeoff(ds, manoeuvre="dlc"):
-    """Control effort against the figure of merit, one marker per task, by configuration."""
+    """Control effort against the figure of merit, one marker per task, by configuration;
+    cells where the passive car is already on target (below :data:`FLOOR`) are left out."""
     import matplotlib.pyplot as plt
     d = ds.sel(manoeuvre=manoeuvre)
-    fig, ax = plt.subplots(figsize=(6, 4))
+    merit = MERIT[manoeuvre]
+    room = d[merit].sel(configuration="passive") >= FLOOR[manoeuvre]
+    fig, ax = plt.subplots(figsize=(7, 4))
     for c in d.configuration.values:
         if c == "passive":
             continue
-        x = d.effort.sel(configuration=c).where(d.status.sel(configuration=c) == "ok")
-        y = d[MERIT[manoeuvre]].sel(configuration=c)
+        ok = (d.status.sel(configuration=c) == "ok") & room
+        x = d.effort.sel(configuration=c).where(ok)
+        y = d[merit].sel(configuration=c).where(ok)
         ax.scatter(x.values.ravel(), y.values.ravel(), s=14, label=str(c))
-    ax.set_xlabel("control effort  integral of (u / u_max)^2 dt, s")
-    ax.set_ylabel(MERIT[manoeuvre])
+    ax.set_xlabel(r"control effort $\int (u_0/u_{0,max})^2 + (u_1/u_{1,max})^2\,dt$ [s]")
+    ax.set_ylabel({"dlc": "RMS lateral error [m]", "roll": "peak roll angle [deg]"}[manoeuvre])
     ax.set_yscale("log")
-    ax.legend()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.set_title(f"effort against error, manoeuvre {manoeuvre}")
+    fig.tight_layout()
     return fig
 
 
