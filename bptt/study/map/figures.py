@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["OPERATING_POINTS", "MERIT", "gain", "best_configuration", "findings", "heatmaps",
+__all__ = ["OPERATING_POINTS", "MERIT", "MERIT_LABEL", "gain", "best_configuration", "findings", "heatmaps",
            "tradeoff", "failed_table", "compare"]
 
 #: the paper's two operating points: (manoeuvre, mu, speed, what the paper shows there)
@@ -26,6 +26,8 @@ OPERATING_POINTS = (("dlc", 0.6, 22.0, "Figs. 2-5: tracking on a wet road"),
 
 #: manoeuvre -> the variable its gain is measured on
 MERIT = {"dlc": "rms_ey_m", "roll": "peak_roll_deg"}
+#: manoeuvre -> (name, unit) of that variable, for labels and prose
+MERIT_LABEL = {"dlc": ("RMS lateral error", "m"), "roll": ("peak roll angle", "deg")}
 #: below this passive figure (1 cm RMS, 0.01 deg) a relative gain means nothing
 FLOOR = {"dlc": 0.01, "roll": 0.01}
 
@@ -113,7 +115,7 @@ def heatmaps(ds, manoeuvre, ax_row=None):
         ax.set_title(c)
         ax.set_xlabel("entry speed, m/s")
     axes[0][0].set_ylabel("road friction mu")
-    fig.colorbar(im, ax=axes[0].tolist(), label=f"gain over passive, % ({MERIT[manoeuvre]})")
+    fig.colorbar(im, ax=axes[0].tolist(), label=f"gain over passive, % ({MERIT_LABEL[manoeuvre][0]})")
     return fig
 
 
@@ -141,7 +143,7 @@ def tradeoff(ds, manoeuvre="dlc"):
         y = d[merit].sel(configuration=c).where(ok)
         ax.scatter(x.values.ravel(), y.values.ravel(), s=14, label=str(c))
     ax.set_xlabel(r"control effort $\int (u_0/u_{0,max})^2 + (u_1/u_{1,max})^2\,dt$ [s]")
-    ax.set_ylabel({"dlc": "RMS lateral error [m]", "roll": "peak roll angle [deg]"}[manoeuvre])
+    ax.set_ylabel("{} [{}]".format(*MERIT_LABEL[manoeuvre]))
     ax.set_yscale("log")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.set_title(f"effort against error, manoeuvre {manoeuvre}")
